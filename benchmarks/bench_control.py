@@ -44,6 +44,7 @@ from obstaware.control import (
     KairosKinematics,
     WholeBodyCLIK,
 )
+from obstaware.control.clik_kernel import fk_jacobian
 
 DT = 0.002  # the UR e-Series period [s]
 
@@ -210,17 +211,23 @@ def main(argv: list[str] | None = None) -> int:
     carrier = CollaborativeCarrier(kin)
     carrier_sat = CollaborativeCarrier(kin)
 
-    def pose_args(i: int) -> tuple[Any, ...]:
+    def pose_args(i: int) -> list[float]:
+        # what WholeBodyCLIK._solve takes: q, p_d, R_d, xd_dot, dt, leash, anchor
         T = run[i]["T_d"]
-        return (
-            q_lists[i],
-            tuple(T[:3, 3].tolist()),
-            tuple(T[:3, :3].reshape(-1).tolist()),
-            tuple(run[i]["xd_dot"].tolist()),
+        return [
+            *q_lists[i],
+            *T[:3, 3].tolist(),
+            *T[:3, :3].reshape(-1).tolist(),
+            *run[i]["xd_dot"].tolist(),
             DT,
-        )
+            math.inf,
+            0.0,
+        ]
 
     pre = [pose_args(i) for i in range(args.steps)]
+    # the compiled FK + Jacobian the step runs, on preallocated buffers
+    links, frames = kin._kernel_links, kin._kernel_frames
+    pose_buf, J_buf = np.empty(12), np.empty((6, kin.n))
 
     def carrier_step(i: int) -> Any:
         r = run[i]
@@ -241,10 +248,10 @@ def main(argv: list[str] | None = None) -> int:
     ours: dict[str, Callable[[int], Any]] = {
         "admittance": lambda i: adm.update(run[i]["force"], DT),
         "blender": lambda i: blend.update(run[i]["v_hand"], run[i]["v_hand"], run[i]["t"]),
-        "fk_jacobian": lambda i: kin._fast(q_lists[i]),
-        "clik": lambda i: clik._solve(*pre[i]),
-        "clik_daqp_qp": lambda i: clik_daqp._solve(*pre[i]),
-        "clik_quadprog_qp": lambda i: clik_qp._solve(*pre[i]),
+        "fk_jacobian": lambda i: fk_jacobian(links, frames, qs[i], pose_buf, J_buf),
+        "clik": lambda i: clik._solve(pre[i]),
+        "clik_daqp_qp": lambda i: clik_daqp._solve(pre[i]),
+        "clik_quadprog_qp": lambda i: clik_qp._solve(pre[i]),
         "full_step": carrier_step,
         "full_step_saturated": carrier_step_saturated,
         "full_step_all_fields": carrier_step_all_fields,

@@ -1,5 +1,5 @@
-"""The CLIK's fast paths give what the plain QP gives: unconstrained shortcut, in-place
-Cholesky, the fast CarrierCommand construction."""
+"""The CLIK's fast paths give what the plain QP gives: unconstrained shortcut, the fast
+CarrierCommand construction."""
 
 from __future__ import annotations
 
@@ -11,7 +11,6 @@ import pytest
 
 from obstaware.control import UR16E_Q_DEF, CollaborativeCarrier, KairosKinematics, WholeBodyCLIK
 from obstaware.control import carrier as carrier_module
-from obstaware.control import clik as clik_module
 
 KIN = KairosKinematics()
 Q_DEF = np.array([0.0, 0.0, 0.0, *UR16E_Q_DEF])
@@ -66,34 +65,6 @@ def test_shortcut_gives_the_qp_solution(solver: str, secondary_gain: float) -> N
         else:
             used_solver += 1
     assert skipped > 30 and used_solver > 30  # both paths were exercised
-
-
-def test_inplace_cholesky_without_ctypes_matches(monkeypatch: pytest.MonkeyPatch) -> None:
-    ctypes_clik = WholeBodyCLIK(KIN)
-    monkeypatch.setattr(clik_module, "_raw_dposv", lambda: None)
-    scipy_clik = WholeBodyCLIK(KIN)
-    assert scipy_clik._solve_u._fn is None and ctypes_clik._solve_u._fn is not None
-    for q, T, xd, dt in random_problems(2, 60):
-        np.testing.assert_allclose(
-            ctypes_clik.compute_velocity(q, T, xd, dt),
-            scipy_clik.compute_velocity(q, T, xd, dt),
-            atol=1e-12,
-        )
-
-
-def test_inplace_cholesky_solves_and_reports_indefinite() -> None:
-    rng = np.random.default_rng(3)
-    M = rng.normal(size=(6, 6))
-    a = np.asfortranarray(M @ M.T + np.eye(6))
-    b = rng.normal(size=6)
-    expected = np.linalg.solve(a, b)
-    chol = clik_module._InPlaceCholesky(a, b)
-    assert chol.solve() == 0
-    np.testing.assert_allclose(b, expected, rtol=1e-12)
-    a[:] = -np.eye(6)
-    b[:] = 1.0
-    assert chol.solve() > 0
-    np.testing.assert_array_equal(b, 1.0)  # unchanged when it cannot factorise
 
 
 def test_fast_command_is_the_frozen_dataclass() -> None:

@@ -238,11 +238,6 @@ class CollaborativeCarrier:
                     f"(max_step_interval {self._max_gap} s): re-anchoring",
                 )
             dt_bounds = dt if dt > 0.0 else self.config.nominal_dt
-        clik = self.clik
-        pose = clik._prepare(qs)
-        if not self._anchored:
-            self.reference.reset(_pose_matrix(pose))
-            self._anchored = True
         self._last_stamp = stamp
         # -- admittance, alpha, reference
         ax, ay, az = self.admittance._step(f[0], f[1], f[2], dt)
@@ -255,16 +250,27 @@ class CollaborativeCarrier:
             alpha = 0.0
             vd = (ax, ay, az)
         ref = self.reference
-        ref._step(vd[0], vd[1], vd[2], dt)
-        ref._limit(pose[0], pose[1], pose[2], self._leash)
-        # -- whole-body QP
-        xd = (vd[0], vd[1], vd[2], 0.0, 0.0, 0.0)
-        qdot = clik._solve_prepared(pose, qs, ref._p, ref._R, xd, dt_bounds)
-        vx, vy, wz = clik._qdot_list[:3]
-        c, s = math.cos(qs[2]), math.sin(qs[2])
-        err = clik._err
-        p_d = ref._p
+        anchor = not self._anchored
+        if not anchor:
+            ref._step(vd[0], vd[1], vd[2], dt)
+        # -- FK, leash (or anchoring), whole-body QP: one kernel call (and the solver when
+        # a bound binds)
+        clik = self.clik
+        xd = (vd[0], vd[1], vd[2], 0.0, 0.0, 0.0)  # [v_d; 0]: orientation held
+        qdot = clik._solve([*qs, *ref._p, *ref._R, *xd, dt_bounds, self._leash, float(anchor)])
+        out = clik._out.tolist()
+        n = self.n
+        err = tuple(out[n : n + 6])
+        if anchor:
+            # x_d jumps to the measured pose, with v_d held for the coming period
+            ref._R = tuple(out[n + 9 : n + 18])
+            ref._T[:3, :3] = np.reshape(ref._R, (3, 3))
+            ref._v = vd
+            self._anchored = True
+        p_d = ref._p = (out[n + 18], out[n + 19], out[n + 20])
         R = ref._R
+        vx, vy, wz = out[0], out[1], out[2]
+        c, s = math.cos(qs[2]), math.sin(qs[2])
         # what a loop sends on is made now; v_adm, v_d, T_d and pose_error on first access
         # (see CarrierCommand), from these floats (all immutable)
         cmd = _new(CarrierCommand)

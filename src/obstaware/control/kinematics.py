@@ -19,6 +19,9 @@ the yaw column is :math:`[e_z \times (p - p_{base});\, e_z]`.
 
 The chain is written out with Python floats: for a 6-joint arm that is several times
 faster than composing 4 x 4 numpy matrices, whose per-call overhead dominates at this size.
+The CLIK's control step uses the compiled chain of :mod:`obstaware.control.clik_kernel`
+instead (the same DH walk, on the tables ``_kernel_links``/``_kernel_frames`` made here);
+tests check the two against each other and against finite differences.
 """
 
 from __future__ import annotations
@@ -123,6 +126,15 @@ class KairosKinematics:
                 kind = 0
             links.append((float(th), float(d), float(a), ca, sa, kind))
         self._links = tuple(links)
+        # the same chain as arrays, for the compiled kernels (obstaware.control.clik_kernel)
+        self._kernel_links = np.array([link[:5] for link in links], dtype=float).reshape(-1, 5)
+        self._kernel_frames = np.array(
+            [
+                [*R_m.reshape(-1), *self.config.mount_xyz],
+                [*R_t.reshape(-1), *self.config.tool_xyz],
+            ],
+            dtype=float,
+        )
         self._J = np.zeros((6, self.n))
         self._J_flat = self._J.reshape(-1)
         self._fk_code = _compile_chain(
@@ -201,31 +213,6 @@ class KairosKinematics:
             pose = self._fk_code(q)
         px, py, pz, r00, r01, r02, r10, r11, r12, r20, r21, r22 = pose
         return (px, py, pz), ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22)), self._J
-
-    def _compile_scaled(
-        self,
-        row_scale: tuple[float, ...],
-        prefix: tuple[tuple[float, float], ...] | None = None,
-    ) -> Any:
-        """A chain function ``f(q) -> (pose (12 floats), diag(row_scale) J row-major list)``;
-        with ``prefix`` ((c_j, a_j) per coordinate) the list starts with the row
-        ``c_j + a_j q_j``."""
-        return _compile_chain(
-            self._links,
-            self._R_mount,
-            self.config.mount_xyz,
-            self._R_tool,
-            self.config.tool_xyz,
-            jacobian=True,
-            row_scale=row_scale,
-            prefix=prefix,
-        )
-
-    def _fast(self, q: list[float]) -> tuple[tuple[float, ...], np.ndarray]:
-        """Hot path for the CLIK: ``(p (3) + R row-major (9) as floats, J buffer (6, n))``."""
-        pose, flat = self._fk_jac_code(q)
-        self._J_flat[:] = flat
-        return pose, self._J
 
 
 Vec3 = tuple[float, float, float]
@@ -378,17 +365,8 @@ def _compile_chain(
     R_tool: np.ndarray,
     p_tool: tuple[float, float, float],
     jacobian: bool,
-    row_scale: tuple[float, ...] = (1.0,) * 6,
-    prefix: tuple[tuple[float, float], ...] | None = None,
 ) -> Any:
-    """Build ``f(q) -> pose (12 floats)`` or ``f(q) -> (pose, J row-major list)``.
-
-    With ``row_scale`` the Jacobian's rows come out multiplied by those constants (the
-    CLIK wants ``sqrt(W1) J``; folding the weights in here saves a numpy call per step).
-    With ``prefix`` (pairs ``(c_j, a_j)``, one per coordinate) the list starts with the
-    extra row ``c_j + a_j q_j`` (the CLIK's weighted secondary-task gradient), so that one
-    array assignment stores both.
-    """
+    """Build ``f(q) -> pose (12 floats)`` or ``f(q) -> (pose, J row-major list)``."""
     em = _Emitter()
     head = [
         "def chain(q):",
@@ -448,26 +426,21 @@ def _compile_chain(
     body = [repr(v) if isinstance(v, float) else str(v) for v in pose]
     ret = f"({', '.join(body)})"
     if jacobian:
-        sc = [float(v) for v in row_scale]
         rows: list[list[Sym]] = [
-            [sc[0], 0.0, em.comb([(-1.0, p[1])], "y", sc[0])],
-            [0.0, sc[1], em.comb([(1.0, p[0])], "-x", sc[1])],
+            [1.0, 0.0, em.comb([(-1.0, p[1])], "y")],
+            [0.0, 1.0, em.comb([(1.0, p[0])], "-x")],
             [0.0, 0.0, 0.0],
             [0.0, 0.0, 0.0],
             [0.0, 0.0, 0.0],
-            [0.0, 0.0, sc[5]],
+            [0.0, 0.0, 1.0],
         ]
         for z, o in zip(axes, origins, strict=True):
             r = [em.comb([(-1.0, o[k])], p[k]) for k in range(3)]
-            rows[0].append(em.comb([(z[1], r[2]), (_neg(z[2]), r[1])], scale=sc[0]))
-            rows[1].append(em.comb([(z[2], r[0]), (_neg(z[0]), r[2])], scale=sc[1]))
-            rows[2].append(em.comb([(z[0], r[1]), (_neg(z[1]), r[0])], scale=sc[2]))
+            rows[0].append(em.comb([(z[1], r[2]), (_neg(z[2]), r[1])]))
+            rows[1].append(em.comb([(z[2], r[0]), (_neg(z[0]), r[2])]))
+            rows[2].append(em.comb([(z[0], r[1]), (_neg(z[1]), r[0])]))
             for k in range(3):
-                rows[3 + k].append(em.comb([(1.0, z[k])], scale=sc[3 + k]))
-        if prefix is not None:
-            rows.insert(
-                0, [em.comb([(f"q[{j}]", float(a))], float(c)) for j, (c, a) in enumerate(prefix)]
-            )
+                rows[3 + k].append(em.comb([(1.0, z[k])]))
         flat = [repr(v) if isinstance(v, float) else str(v) for row in rows for v in row]
         ret = f"{ret}, [{', '.join(flat)}]"
     source = "\n".join([*head, *em.lines, f"    return {ret}"]) + "\n"
