@@ -44,7 +44,7 @@ from obstaware.control import (
     KairosKinematics,
     WholeBodyCLIK,
 )
-from obstaware.control.clik_kernel import fk_jacobian
+from obstaware.control.kernels import fk_jacobian
 
 DT = 0.002  # the UR e-Series period [s]
 

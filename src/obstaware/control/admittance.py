@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from obstaware.control import kernels as _k
 from obstaware.control.config import AdmittanceConfig
 from obstaware.errors import DataError
 
@@ -71,33 +72,31 @@ class AdmittanceController:
         self.config = config if config is not None else AdmittanceConfig()
         self._mass = self.config.mass
         self._damping = self.config.damping
+        # the state, one array for the compiled update (layout: obstaware.control.kernels)
+        self._s = s = np.zeros(_k.A_SIZE)
         # time constant M/D per axis [s]; 0 means a pure damper
-        self._tau = tuple(m / d for m, d in zip(self._mass, self._damping, strict=True))
-        self._inv_d = tuple(1.0 / d for d in self._damping)
-        self._deadband = self.config.deadband
-        self._omega_c = (
-            None if self.config.cutoff_hz is None else 2.0 * math.pi * self.config.cutoff_hz
-        )
-        self._bias = (0.0, 0.0, 0.0)
-        self._v = (0.0, 0.0, 0.0)
-        self._f_filt: tuple[float, float, float] | None = None
-        self._f_used = (0.0, 0.0, 0.0)
+        s[_k.A_TAU : _k.A_TAU + 3] = [m / d for m, d in zip(self._mass, self._damping, strict=True)]
+        s[_k.A_INV_D : _k.A_INV_D + 3] = [1.0 / d for d in self._damping]
+        s[_k.A_DEADBAND] = self.config.deadband
+        cutoff = self.config.cutoff_hz
+        s[_k.A_OMEGA] = 0.0 if cutoff is None else 2.0 * math.pi * cutoff
+        self._update = _k.admittance_step
 
     # ------------------------------------------------------------------ public API
     @property
     def velocity(self) -> np.ndarray:
         """Current reference velocity v_adm [m/s], shape (3,)."""
-        return np.array(self._v)
+        return self._s[_k.A_V : _k.A_V + 3].copy()
 
     @property
     def bias(self) -> np.ndarray:
         """Force bias removed from every measurement [N], shape (3,)."""
-        return np.array(self._bias)
+        return self._s[_k.A_BIAS : _k.A_BIAS + 3].copy()
 
     @property
     def filtered_force(self) -> np.ndarray:
         """The force the admittance last used (tared, filtered, deadbanded) [N], shape (3,)."""
-        return np.array(self._f_used)
+        return self._s[_k.A_USED : _k.A_USED + 3].copy()
 
     def update(self, force: npt.ArrayLike, dt: float) -> np.ndarray:
         """Advance the admittance by ``dt`` with ``force`` held over the step.
@@ -117,7 +116,8 @@ class AdmittanceController:
         dt = float(dt)
         if not (dt >= 0.0 and math.isfinite(dt)):
             raise DataError(f"dt must be finite and >= 0 [s], got {dt!r}")
-        return np.array(self._step(fx, fy, fz, dt))
+        self._update(self._s, fx, fy, fz, dt)
+        return self.velocity
 
     def tare(self, force: npt.ArrayLike) -> np.ndarray:
         """Store the force bias: one sample (3,) or the mean of samples (N, 3) [N].
@@ -133,52 +133,21 @@ class AdmittanceController:
                 f"tare needs one finite force (3,) or samples (N, 3) [N], got shape "
                 f"{np.shape(force)}"
             )
-        self._bias = (float(arr[0]), float(arr[1]), float(arr[2]))
-        self._f_filt = None
+        self._s[_k.A_BIAS : _k.A_BIAS + 3] = arr
+        self._s[_k.A_HAS_FILT] = 0.0
         return self.bias
 
     def clear_tare(self) -> None:
         """Forget the bias (measurements are used as they come)."""
-        self._bias = (0.0, 0.0, 0.0)
-        self._f_filt = None
+        self._s[_k.A_BIAS : _k.A_BIAS + 3] = 0.0
+        self._s[_k.A_HAS_FILT] = 0.0
 
     def reset(self) -> None:
         """Zero the velocity and the filter state; the tare bias is kept."""
-        self._v = (0.0, 0.0, 0.0)
-        self._f_filt = None
-        self._f_used = (0.0, 0.0, 0.0)
-
-    # ------------------------------------------------------------------ hot path
-    def _step(self, fx: float, fy: float, fz: float, dt: float) -> tuple[float, float, float]:
-        """:meth:`update` on validated floats; returns v_adm as a tuple."""
-        bx, by, bz = self._bias
-        fx, fy, fz = fx - bx, fy - by, fz - bz
-        if self._omega_c is not None:
-            prev = self._f_filt
-            if prev is None:
-                prev = (fx, fy, fz)  # start the filter at the first sample: no ramp-in
-            b = math.exp(-self._omega_c * dt)
-            fx = fx + b * (prev[0] - fx)
-            fy = fy + b * (prev[1] - fy)
-            fz = fz + b * (prev[2] - fz)
-            self._f_filt = (fx, fy, fz)
-        if self._deadband > 0.0:
-            norm = math.sqrt(fx * fx + fy * fy + fz * fz)
-            scale = 1.0 - self._deadband / norm if norm > self._deadband else 0.0
-            fx, fy, fz = fx * scale, fy * scale, fz * scale
-        self._f_used = (fx, fy, fz)
-        vx, vy, vz = self._v
-        (tx, ty, tz), (ix, iy, iz) = self._tau, self._inv_d
-        ax = math.exp(-dt / tx) if tx > 0.0 else 0.0
-        ay = ax if ty == tx else (math.exp(-dt / ty) if ty > 0.0 else 0.0)
-        az = ax if tz == tx else (math.exp(-dt / tz) if tz > 0.0 else 0.0)
-        v = (
-            fx * ix + ax * (vx - fx * ix),
-            fy * iy + ay * (vy - fy * iy),
-            fz * iz + az * (vz - fz * iz),
-        )
-        self._v = v
-        return v
+        s = self._s
+        s[_k.A_V : _k.A_V + 3] = 0.0
+        s[_k.A_HAS_FILT] = 0.0
+        s[_k.A_USED : _k.A_USED + 3] = 0.0
 
 
 def _vec3(value: Any, name: str) -> tuple[float, float, float]:

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from obstaware.control import kernels as _k
 from obstaware.control.admittance import AdmittanceController
 from obstaware.control.blending import AdaptiveBlender
 from obstaware.control.clik import WholeBodyCLIK
@@ -124,7 +125,16 @@ class CollaborativeCarrier:
         self._max_hand_age = cfg.max_hand_age
         self._max_gap = cfg.max_step_interval
         self._leash = cfg.max_position_error
-        self._zero_n = np.zeros(self.n)
+        # the compiled step's buffers: inputs copied in, scalars in and out (layouts in
+        # obstaware.control.kernels)
+        self._force = np.zeros(3)
+        self._hand = np.zeros(3)
+        self._q = np.zeros(self.n)
+        self._ctl = np.zeros(_k.C_SIZE)
+        self._ctl[_k.C_LEASH] = self._leash
+        self._kernel = _k.carrier_step
+        self._bound: tuple[Any, ...] = ()
+        self._args: tuple[Any, ...] = ()
 
     # ------------------------------------------------------------------ public API
     def reset(self, q: npt.ArrayLike | None = None) -> None:
@@ -192,13 +202,12 @@ class CollaborativeCarrier:
         stamp = float(stamp)
         if not math.isfinite(stamp):
             return self._stop(stamp, f"stamp is not finite ({stamp!r})")
-        # -- inputs: well-formed, finite, fresh
-        f = _floats(force_world, 3)
-        if f is None:
+        # -- inputs: well-formed (finite: checked by the kernel), fresh
+        if not _load(self._force, force_world, 3):
             return self._stop(stamp, f"force_world is not 3 finite numbers: {force_world!r}")
-        qs = _floats(q, self.n)
-        if qs is None:
-            return self._stop(stamp, f"q is not {self.n} finite numbers: {q!r}")
+        n = self.n
+        if not _load(self._q, q, n):
+            return self._stop(stamp, f"q is not {n} finite numbers: {q!r}")
         if force_stamp is not None and not abs(stamp - force_stamp) <= self._max_age:
             return self._stop(
                 stamp,
@@ -211,17 +220,12 @@ class CollaborativeCarrier:
                 f"q is stale: measured at {q_stamp!r} s, "
                 f"now {stamp!r} s (max_input_age {self._max_age} s)",
             )
-        hand = None
+        hand_used = False
         if v_hand_world is not None:
-            hand = _floats(v_hand_world, 3)
-            if hand is None:
-                return self._stop(
-                    stamp,
-                    f"v_hand_world is not 3 finite numbers: {v_hand_world!r} "
-                    "(pass None when the motion capture lost the hand)",
-                )
-            if hand_stamp is not None and not abs(stamp - hand_stamp) <= self._max_hand_age:
-                hand = None  # too old to use: admittance only
+            if not _load(self._hand, v_hand_world, 3):
+                return self._stop(stamp, _bad_hand(v_hand_world))
+            # a sample too old to use: admittance only
+            hand_used = hand_stamp is None or abs(stamp - hand_stamp) <= self._max_hand_age
         # -- time
         last = self._last_stamp
         if last is None:
@@ -238,39 +242,42 @@ class CollaborativeCarrier:
                     f"(max_step_interval {self._max_gap} s): re-anchoring",
                 )
             dt_bounds = dt if dt > 0.0 else self.config.nominal_dt
-        self._last_stamp = stamp
-        # -- admittance, alpha, reference
-        ax, ay, az = self.admittance._step(f[0], f[1], f[2], dt)
-        if hand is not None:
-            hx, hy, hz = hand
-            alpha = self.blender._step(ax, ay, az, hx, hy, hz, stamp)
-            vd = (ax + alpha * hx, ay + alpha * hy, az + alpha * hz)
-        else:
-            self.blender._step(ax, ay, az, 0.0, 0.0, 0.0, stamp)
-            alpha = 0.0
-            vd = (ax, ay, az)
-        ref = self.reference
-        anchor = not self._anchored
-        if not anchor:
-            ref._step(vd[0], vd[1], vd[2], dt)
-        # -- FK, leash (or anchoring), whole-body QP: one kernel call (and the solver when
-        # a bound binds)
+        # -- admittance, alpha, reference, FK, whole-body QP: one kernel call (and the
+        # solver when a bound binds)
         clik = self.clik
-        xd = (vd[0], vd[1], vd[2], 0.0, 0.0, 0.0)  # [v_d; 0]: orientation held
-        qdot = clik._solve([*qs, *ref._p, *ref._R, *xd, dt_bounds, self._leash, float(anchor)])
-        out = clik._out.tolist()
-        n = self.n
-        err = tuple(out[n : n + 6])
-        if anchor:
-            # x_d jumps to the measured pose, with v_d held for the coming period
-            ref._R = tuple(out[n + 9 : n + 18])
-            ref._T[:3, :3] = np.reshape(ref._R, (3, 3))
-            ref._v = vd
-            self._anchored = True
-        p_d = ref._p = (out[n + 18], out[n + 19], out[n + 20])
-        R = ref._R
-        vx, vy, wz = out[0], out[1], out[2]
-        c, s = math.cos(qs[2]), math.sin(qs[2])
+        ctl = self._ctl
+        ctl[: _k.C_TRY + 1] = (
+            stamp,
+            dt,
+            dt_bounds,
+            self._leash,
+            not self._anchored,
+            hand_used,
+            clik._shortcut and clik._try_shortcut,
+        )
+        args = self._kernel_args()
+        code = self._kernel(*args)
+        if code == _k.NEEDS_ROOM:
+            self.blender._grow()
+            code = self._kernel(*self._kernel_args())
+        if code == _k.INVALID_INPUT:
+            bad = int(ctl[_k.C_BAD])
+            if bad == 1:
+                return self._stop(stamp, f"force_world is not 3 finite numbers: {force_world!r}")
+            if bad == 2:
+                return self._stop(stamp, f"q is not {n} finite numbers: {q!r}")
+            return self._stop(stamp, _bad_hand(v_hand_world))
+        qdot = clik._finish(code)
+        self._last_stamp = stamp
+        self._anchored = True
+        out = ctl.tolist()
+        if code & _k.NEEDS_SOLVER:  # the solver's qdot: the body twist from it
+            vx, vy, wz = qdot.tolist()[:3]
+            yaw = float(self._q[2])
+            c, s = math.cos(yaw), math.sin(yaw)
+            body = np.array((c * vx + s * vy, c * vy - s * vx, wz))
+        else:
+            body = np.array(out[_k.C_BODY : _k.C_BODY + 3])
         # what a loop sends on is made now; v_adm, v_d, T_d and pose_error on first access
         # (see CarrierCommand), from these floats (all immutable)
         cmd = _new(CarrierCommand)
@@ -279,17 +286,45 @@ class CollaborativeCarrier:
             {
                 "qdot": qdot,
                 "base_twist_world": qdot[:3],
-                "base_twist_body": np.array((c * vx + s * vy, c * vy - s * vx, wz)),
+                "base_twist_body": body,
                 "arm_qdot": qdot[3:],
-                "alpha": alpha,
+                "alpha": out[_k.C_ALPHA],
                 "stop": False,
                 "reason": None,
-                "hand_used": hand is not None,
+                "hand_used": hand_used,
                 "stamp": stamp,
-                "_lazy": (ax, ay, az, vd, err, p_d, R),
+                "_lazy": out,
             },
         )
         return cmd
+
+    def _kernel_args(self) -> tuple[Any, ...]:
+        """The kernel's arguments, rebuilt when a part was replaced or the ring grew."""
+        clik, blender, adm, ref = self.clik, self.blender, self.admittance, self.reference
+        ring = blender._ring
+        bound = self._bound
+        if (
+            bound
+            and bound[0] is clik
+            and bound[1] is ring
+            and bound[2] is adm
+            and bound[3] is ref
+        ):
+            return self._args
+        self._bound = (clik, ring, adm, ref)
+        self._args = (
+            adm._s,
+            blender._s,
+            ring,
+            ref._s,
+            self._force,
+            self._hand,
+            self._q,
+            self._ctl,
+            *clik._args[:6],  # links, frames, joint, task, poly, scal
+            *clik._args[6:],  # inp, out, lower, upper, H, f
+        )
+        return self._args
 
     def _stop(self, stamp: Any, reason: str) -> CarrierCommand:
         """A zero command; the next valid step re-anchors the reference."""
@@ -337,27 +372,23 @@ def _new_command(*values: Any) -> CarrierCommand:
     return cmd
 
 
-def _v_adm(lazy: tuple[Any, ...]) -> np.ndarray:
-    return np.array(lazy[:3])
+def _v_adm(lazy: list[float]) -> np.ndarray:
+    return np.array(lazy[_k.C_VADM : _k.C_VADM + 3])
 
 
-def _v_d(lazy: tuple[Any, ...]) -> np.ndarray:
-    return np.array(lazy[3])
+def _v_d(lazy: list[float]) -> np.ndarray:
+    return np.array(lazy[_k.C_VD : _k.C_VD + 3])
 
 
-def _pose_error(lazy: tuple[Any, ...]) -> np.ndarray:
-    return np.array(lazy[4])
+def _pose_error(lazy: list[float]) -> np.ndarray:
+    return np.array(lazy[_k.C_ERR : _k.C_ERR + 6])
 
 
-def _T_d(lazy: tuple[Any, ...]) -> np.ndarray:
-    p_d, R = lazy[5], lazy[6]
+def _T_d(lazy: list[float]) -> np.ndarray:
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = lazy[_k.C_RD : _k.C_RD + 9]
+    px, py, pz = lazy[_k.C_PD : _k.C_PD + 3]
     return np.array(
-        (
-            (R[0], R[1], R[2], p_d[0]),
-            (R[3], R[4], R[5], p_d[1]),
-            (R[6], R[7], R[8], p_d[2]),
-            (0.0, 0.0, 0.0, 1.0),
-        )
+        ((r00, r01, r02, px), (r10, r11, r12, py), (r20, r21, r22, pz), (0.0, 0.0, 0.0, 1.0))
     )
 
 
@@ -385,25 +416,23 @@ for _name, _make in (("v_adm", _v_adm), ("v_d", _v_d), ("T_d", _T_d), ("pose_err
 del _name, _make
 
 
-def _floats(value: Any, n: int) -> list[float] | None:
-    """``n`` finite floats from a sequence or array, else None (never raises)."""
+def _load(buf: np.ndarray, value: Any, n: int) -> bool:
+    """Copy ``n`` numbers from a sequence or array into ``buf``; False if ``value`` is not
+    that (never raises; finiteness is the kernel's check)."""
     try:
         if isinstance(value, np.ndarray):
-            if value.ndim != 1:
-                return None
-            out = value.tolist()
-        else:
-            out = [float(v) for v in value]
-        # one NaN or infinity anywhere makes the sum non-finite; non-numbers raise
-        if len(out) != n or not math.isfinite(sum(out)):
-            return None
+            if value.shape != (n,) or value.dtype.kind not in "fiub":
+                return False
+        elif len(value) != n:
+            return False
+        buf[:] = value
     except (TypeError, ValueError, OverflowError):
-        return None
-    return out
+        return False
+    return True
 
 
-def _pose_matrix(pose: tuple[float, ...]) -> np.ndarray:
-    px, py, pz, r00, r01, r02, r10, r11, r12, r20, r21, r22 = pose
-    return np.array(
-        [[r00, r01, r02, px], [r10, r11, r12, py], [r20, r21, r22, pz], [0.0, 0.0, 0.0, 1.0]]
+def _bad_hand(v_hand_world: Any) -> str:
+    return (
+        f"v_hand_world is not 3 finite numbers: {v_hand_world!r} "
+        "(pass None when the motion capture lost the hand)"
     )

@@ -35,7 +35,7 @@ Solvers: daqp through its own ``Model`` interface (workspace allocated once, war
 from the previous active set) or quadprog; never a generic wrapper in the loop.
 
 Everything but the solver runs in one compiled kernel per step
-(:mod:`obstaware.control.clik_kernel`): FK, Jacobian, pose error, bounds, null-space
+(:mod:`obstaware.control.kernels`): FK, Jacobian, pose error, bounds, null-space
 projection and the unconstrained minimiser. When that minimiser is within every bound the
 solver sees, it is the QP's solution and the solver is skipped.
 """
@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from obstaware.control import clik_kernel as _kernel
+from obstaware.control import kernels as _kernel
 from obstaware.control.config import CLIKConfig
 from obstaware.control.kinematics import KairosKinematics, check_pose
 from obstaware.errors import ConfigurationError, DataError, MissingDependencyError, ObstawareError
@@ -195,7 +195,7 @@ class WholeBodyCLIK:
         ksqrt = k * np.sqrt(w2)
         zarm = -ksqrt
         zarm[:3] = 0.0
-        # the kernel's constant tables (layouts in obstaware.control.clik_kernel)
+        # the kernel's constant tables (layouts in obstaware.control.kernels)
         self._joint = np.ascontiguousarray(
             np.vstack(
                 [
@@ -352,17 +352,26 @@ class WholeBodyCLIK:
     def _solve(self, values: list[float]) -> np.ndarray:
         """The step on validated inputs: ``values`` is the kernel's input without its last
         entry (``q``, ``p_d``, ``R_d`` row-major, ``xd_dot``, dt, leash [m], anchor 0/1; see
-        :mod:`obstaware.control.clik_kernel`). Returns qdot (a fresh array); the kernel's
+        :mod:`obstaware.control.kernels`). Returns qdot (a fresh array); the kernel's
         output (pose error, measured pose, leashed ``p_d``) stays in ``self._out``."""
         inp = self._inp
         inp[:-1] = values
         inp[-1] = self._shortcut and self._try_shortcut
-        code = self._step(*self._args)
+        return self._finish(self._step(*self._args))
+
+    def _finish(self, code: int) -> np.ndarray:
+        """What follows the kernel (code: its return): the solver if it must run. Returns
+        qdot (a fresh array) and leaves it in ``self._out[:n]`` too."""
         n = self.n
-        if code < 0:
+        if code == _kernel.PROJECTION_FAILED:
             raise QPSolverError(
                 "null-space projection failed: J W2^-1 J^T is not positive definite even "
-                f"with {_REGULARISATION} on its diagonal (q = {values[:n]})"
+                f"with {_REGULARISATION} on its diagonal (q = {self._inp[:n].tolist()})"
+            )
+        if code < 0:
+            raise QPSolverError(
+                f"the step overflowed (kernel code {code}); inputs too large: "
+                f"{self._inp.tolist()}"
             )
         changed = code & _kernel.BOUNDS_CHANGED != 0
         if not code & _kernel.NEEDS_SOLVER:
@@ -374,6 +383,8 @@ class WholeBodyCLIK:
         backend = self._backend
         qdot = backend.solve(self._H, self._f, self._bu, self._bl, changed)
         self._iterations = backend.iterations
+        if not math.isfinite(sum(qdot.tolist())):
+            raise QPSolverError(f"{backend.name} returned a non-finite solution {qdot.tolist()}")
         self._out[:n] = qdot
         if self._shortcut:
             self._try_shortcut = _kernel.strictly_inside(

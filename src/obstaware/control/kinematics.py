@@ -19,7 +19,7 @@ the yaw column is :math:`[e_z \times (p - p_{base});\, e_z]`.
 
 The chain is written out with Python floats: for a 6-joint arm that is several times
 faster than composing 4 x 4 numpy matrices, whose per-call overhead dominates at this size.
-The CLIK's control step uses the compiled chain of :mod:`obstaware.control.clik_kernel`
+The CLIK's control step uses the compiled chain of :mod:`obstaware.control.kernels`
 instead (the same DH walk, on the tables ``_kernel_links``/``_kernel_frames`` made here);
 tests check the two against each other and against finite differences.
 """
@@ -126,7 +126,7 @@ class KairosKinematics:
                 kind = 0
             links.append((float(th), float(d), float(a), ca, sa, kind))
         self._links = tuple(links)
-        # the same chain as arrays, for the compiled kernels (obstaware.control.clik_kernel)
+        # the same chain as arrays, for the compiled kernels (obstaware.control.kernels)
         self._kernel_links = np.array([link[:5] for link in links], dtype=float).reshape(-1, 5)
         self._kernel_frames = np.array(
             [

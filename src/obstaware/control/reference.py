@@ -18,6 +18,7 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from obstaware.control import kernels as _k
 from obstaware.control.admittance import _vec3
 from obstaware.control.kinematics import check_pose
 from obstaware.errors import DataError
@@ -34,32 +35,36 @@ class ReferenceGenerator:
     """
 
     def __init__(self, T_world_ee: npt.ArrayLike | None = None) -> None:
-        self._T = np.eye(4)
+        # p_d, R_d row-major and the held velocity, one array for the compiled update
+        # (layout: obstaware.control.kernels)
+        self._s = np.zeros(_k.R_SIZE)
         self.reset(np.eye(4) if T_world_ee is None else T_world_ee)
 
     @property
     def T_d(self) -> np.ndarray:
         """Desired pose in the world frame, shape (4, 4) (a copy)."""
-        self._T[0, 3], self._T[1, 3], self._T[2, 3] = self._p
-        return self._T.copy()
+        T = np.eye(4)
+        T[:3, :3] = self._s[_k.R_R : _k.R_R + 9].reshape(3, 3)
+        T[:3, 3] = self._s[_k.R_P : _k.R_P + 3]
+        return T
 
     @property
     def position(self) -> np.ndarray:
         """Desired position [m], shape (3,)."""
-        return np.array(self._p)
+        return self._s[_k.R_P : _k.R_P + 3].copy()
 
     @property
     def velocity(self) -> np.ndarray:
         """Feed-forward twist of the current period ``[v_d; 0]`` [m/s, rad/s], shape (6,)."""
-        return np.array([*self._v, 0.0, 0.0, 0.0])
+        return np.concatenate([self._s[_k.R_V : _k.R_V + 3], np.zeros(3)])
 
     def reset(self, T_world_ee: npt.ArrayLike) -> None:
         """Anchor the reference at ``T_world_ee`` (4, 4) with zero velocity."""
         T = check_pose(T_world_ee, "T_world_ee")
-        self._T[:3, :3] = T[:3, :3]
-        self._R = tuple(float(v) for v in T[:3, :3].reshape(-1))
-        self._p = (float(T[0, 3]), float(T[1, 3]), float(T[2, 3]))
-        self._v = (0.0, 0.0, 0.0)
+        s = self._s
+        s[_k.R_P : _k.R_P + 3] = T[:3, 3]
+        s[_k.R_R : _k.R_R + 9] = T[:3, :3].reshape(-1)
+        s[_k.R_V : _k.R_V + 3] = 0.0
 
     def update(self, v_d: npt.ArrayLike, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """Advance by ``dt`` with the previous velocity, then hold ``v_d``.
@@ -76,7 +81,7 @@ class ReferenceGenerator:
         dt = float(dt)
         if not (dt >= 0.0 and math.isfinite(dt)):
             raise DataError(f"dt must be finite and >= 0 [s], got {dt!r}")
-        self._step(vx, vy, vz, dt)
+        _k.reference_advance(self._s, vx, vy, vz, dt)
         return self.T_d, self.velocity
 
     def limit_to(self, p_world: npt.ArrayLike, max_distance: float) -> bool:
@@ -86,21 +91,7 @@ class ReferenceGenerator:
         it would later chase.
         """
         x, y, z = _vec3(p_world, "p_world")
-        return self._limit(x, y, z, float(max_distance))
-
-    # ------------------------------------------------------------------ hot path
-    def _step(self, vx: float, vy: float, vz: float, dt: float) -> None:
-        px, py, pz = self._p
-        ox, oy, oz = self._v
-        self._p = (px + ox * dt, py + oy * dt, pz + oz * dt)
-        self._v = (vx, vy, vz)
-
-    def _limit(self, x: float, y: float, z: float, max_distance: float) -> bool:
-        px, py, pz = self._p
-        dx, dy, dz = px - x, py - y, pz - z
-        dist = math.sqrt(dx * dx + dy * dy + dz * dz)
-        if dist <= max_distance:
-            return False
-        k = max_distance / dist
-        self._p = (x + k * dx, y + k * dy, z + k * dz)
-        return True
+        max_distance = float(max_distance)
+        if not max_distance >= 0.0:
+            raise DataError(f"max_distance must be >= 0 [m], got {max_distance!r}")
+        return bool(_k.leash(self._s[_k.R_P : _k.R_P + 3], x, y, z, max_distance))

@@ -1,6 +1,19 @@
-r"""The compiled core of one whole-body CLIK step (see :mod:`obstaware.control.clik`).
+r"""The compiled kernels of the Collaborative Carrying Module, all in one file.
 
-One call does, for ``q = [x, y, yaw, q1 .. qn]``: the forward kinematics and the
+They are compiled with numba (:mod:`obstaware._jit`) and call each other; numba's disk
+cache notices a change to the file a kernel is in but not to the files of the kernels it
+calls, so every kernel of the control step lives here.
+
+* :func:`admittance_step`, :func:`blender_step`, :func:`reference_advance`: the state
+  updates of :class:`~obstaware.control.admittance.AdmittanceController`,
+  :class:`~obstaware.control.blending.AdaptiveBlender` and
+  :class:`~obstaware.control.reference.ReferenceGenerator` on their state arrays (layouts
+  with each function);
+* :func:`clik_step`: one whole-body CLIK step (below);
+* :func:`carrier_step`: all of them in order, the body of
+  :meth:`~obstaware.control.carrier.CollaborativeCarrier.step`.
+
+CLIK step. One call does, for ``q = [x, y, yaw, q1 .. qn]``: the forward kinematics and the
 world-frame geometric Jacobian of the base-plus-arm chain, the reference's leash (or its
 anchoring at the measured pose), the pose error ``[p_d - p; log(R_d R^T)]``, the speed
 bounds, the null-space projection of the secondary task, and the QP's unconstrained
@@ -46,7 +59,8 @@ try the shortcut (0/1). ``out`` (n + 21): ``qdot`` (n), pose error (6), the meas
 margin then the polygon rows: the kernel rewrites the box part.
 
 Return code: bit 0 set when the solver must run (``H`` and ``f`` are filled), bit 1 when
-the box bounds changed this call; ``-1`` when the null-space projection failed.
+the box bounds changed this call; ``-1`` when the null-space projection failed, ``-4``
+when the closed form overflowed (absurdly large inputs).
 """
 
 from __future__ import annotations
@@ -58,11 +72,19 @@ import numpy as np
 from obstaware._jit import njit
 
 __all__ = [
+    "NEEDS_ROOM",
+    "INVALID_INPUT",
+    "admittance_step",
+    "blender_step",
+    "carrier_step",
+    "reference_advance",
     "NEEDS_SOLVER",
     "BOUNDS_CHANGED",
     "PROJECTION_FAILED",
+    "NOT_FINITE",
     "clik_step",
     "fk_jacobian",
+    "leash",
     "log_rotation",
     "speed_bounds",
     "strictly_inside",
@@ -71,6 +93,7 @@ __all__ = [
 NEEDS_SOLVER = 1
 BOUNDS_CHANGED = 2
 PROJECTION_FAILED = -1
+NOT_FINITE = -4  # the step's arithmetic overflowed (inputs finite but absurdly large)
 
 # rows of the ``joint`` table
 J_KSQRT_W2, J_INV_W, J_W, J_W3X2, J_QDEF, J_QMIN, J_QMAX, J_VMAX, J_ZARM = range(9)
@@ -165,6 +188,18 @@ def fk_jacobian(
         J[3, 3 + i] = z0
         J[4, 3 + i] = z1
         J[5, 3 + i] = z2
+
+
+@njit
+def leash(p: np.ndarray, x: float, y: float, z: float, max_distance: float) -> bool:
+    """Pull ``p`` (3,) to within ``max_distance`` [m] of ``(x, y, z)``; True if it had to."""
+    dx, dy, dz = p[0] - x, p[1] - y, p[2] - z
+    dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if dist <= max_distance:
+        return False
+    h = max_distance / dist
+    p[0], p[1], p[2] = x + h * dx, y + h * dy, z + h * dz
+    return True
 
 
 @njit
@@ -323,12 +358,7 @@ def clik_step(
             pd[k] = inp[n + k]
         for k in range(9):
             R_d[k] = inp[n + 3 + k]
-        leash = inp[n + 19]
-        dx, dy, dz = pd[0] - pose[0], pd[1] - pose[1], pd[2] - pose[2]
-        dist = math.sqrt(dx * dx + dy * dy + dz * dz)
-        if dist > leash:
-            h = leash / dist
-            pd[0], pd[1], pd[2] = pose[0] + h * dx, pose[1] + h * dy, pose[2] + h * dz
+        leash(pd, pose[0], pose[1], pose[2], inp[n + 19])
     # -- pose error [p_d - p; log(R_d R^T)]
     err = out[n : n + 6]
     for k in range(3):
@@ -409,6 +439,9 @@ def clik_step(
                 qdot[j] = acc
             if _within(qdot, lower, upper, poly, scal[2], 0.0):
                 return code
+            for j in range(n):
+                if not math.isfinite(qdot[j]):  # finite inputs, overflowing arithmetic
+                    return NOT_FINITE
     # -- the QP: H = S^T S (S = [Js; k sqrt(W2)]), f = S^T z
     for a in range(n):
         for b in range(a + 1):
@@ -425,3 +458,284 @@ def clik_step(
             acc += Js[r, j] * (u[r] - t[r])
         f[j] = acc + joint[J_KSQRT_W2, j] * joint[J_ZARM, j] * q0[j]
     return code | NEEDS_SOLVER
+
+
+# ---------------------------------------------------------------------- admittance
+# state array of AdmittanceController (A_SIZE floats)
+A_TAU = 0  # (3) time constants M/D [s], 0: a pure damper
+A_INV_D = 3  # (3) 1 / D [m/(N s)]
+A_OMEGA = 6  # low-pass cut-off 2 pi f_c [rad/s], 0: no filter
+A_DEADBAND = 7  # [N]
+A_BIAS = 8  # (3) tare [N]
+A_V = 11  # (3) v_adm [m/s]
+A_FILT = 14  # (3) low-pass state [N]
+A_HAS_FILT = 17  # 1 once the filter has a sample
+A_USED = 18  # (3) the force last used [N]
+A_SIZE = 21
+
+
+@njit
+def admittance_step(s: np.ndarray, fx: float, fy: float, fz: float, dt: float) -> None:
+    """Tare, low-pass, deadband, then the exact zero-order-hold admittance over ``dt``
+    [s]; the new ``v_adm`` is in ``s[A_V:A_V + 3]``."""
+    fx -= s[A_BIAS]
+    fy -= s[A_BIAS + 1]
+    fz -= s[A_BIAS + 2]
+    if s[A_OMEGA] > 0.0:
+        if s[A_HAS_FILT] == 0.0:  # start at the first sample: no ramp-in
+            s[A_FILT], s[A_FILT + 1], s[A_FILT + 2] = fx, fy, fz
+            s[A_HAS_FILT] = 1.0
+        b = math.exp(-s[A_OMEGA] * dt)
+        fx = fx + b * (s[A_FILT] - fx)
+        fy = fy + b * (s[A_FILT + 1] - fy)
+        fz = fz + b * (s[A_FILT + 2] - fz)
+        s[A_FILT], s[A_FILT + 1], s[A_FILT + 2] = fx, fy, fz
+    deadband = s[A_DEADBAND]
+    if deadband > 0.0:
+        norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+        scale = 1.0 - deadband / norm if norm > deadband else 0.0
+        fx, fy, fz = fx * scale, fy * scale, fz * scale
+    s[A_USED], s[A_USED + 1], s[A_USED + 2] = fx, fy, fz
+    force = (fx, fy, fz)
+    for k in range(3):
+        tau = s[A_TAU + k]
+        a = math.exp(-dt / tau) if tau > 0.0 else 0.0
+        target = force[k] * s[A_INV_D + k]
+        s[A_V + k] = target + a * (s[A_V + k] - target)
+
+
+# ---------------------------------------------------------------------- blender
+# state array of AdaptiveBlender (B_SIZE floats) and its ring of samples: row
+# (stamp, running integrals of v_adm and v_h since reset (6), v_adm and v_h (6))
+B_WINDOW = 0  # W_l [s]
+B_EPS = 1  # epsilon [m]
+B_HEAD = 2  # ring index of the oldest sample
+B_COUNT = 3  # samples in the ring
+B_ALPHA = 4  # the last alpha
+B_DISP = 5  # (6) the last window's integrals of v_adm and v_h [m]
+B_SIZE = 11
+BLENDER_FULL = -1.0
+BLENDER_BACKWARDS = -2.0
+
+
+@njit
+def blender_full(s: np.ndarray, ring: np.ndarray, stamp: float) -> bool:
+    """Whether a sample at ``stamp`` would not fit in ``ring`` (then grow it first)."""
+    count = int(s[B_COUNT])
+    if count < ring.shape[0]:
+        return False
+    last = (int(s[B_HEAD]) + count - 1) % ring.shape[0]
+    return stamp != ring[last, 0]
+
+
+@njit
+def blender_step(
+    s: np.ndarray,
+    ring: np.ndarray,
+    ax: float,
+    ay: float,
+    az: float,
+    hx: float,
+    hy: float,
+    hz: float,
+    stamp: float,
+) -> float:
+    """Add a sample and return alpha over the window (trapezoid rule, the window's left
+    edge cutting an interval integrated with the velocity linear in it); nothing changes
+    and the result is ``BLENDER_FULL`` when the ring has no room (grow it and call again),
+    ``BLENDER_BACKWARDS`` when ``stamp`` is before the last sample's."""
+    cap = ring.shape[0]
+    vel = (ax, ay, az, hx, hy, hz)
+    count = int(s[B_COUNT])
+    if count > 0:
+        if stamp < ring[(int(s[B_HEAD]) + count - 1) % cap, 0]:
+            return BLENDER_BACKWARDS
+        if blender_full(s, ring, stamp):
+            return BLENDER_FULL
+    if count == 0:
+        ring[0, 0] = stamp
+        for k in range(6):
+            ring[0, 1 + k] = 0.0
+            ring[0, 7 + k] = vel[k]
+            s[B_DISP + k] = 0.0
+        s[B_HEAD] = 0.0
+        s[B_COUNT] = 1.0
+        s[B_ALPHA] = 1.0
+        return 1.0
+    head = int(s[B_HEAD])
+    last = (head + count - 1) % cap
+    t0 = ring[last, 0]
+    h = 0.5 * (stamp - t0)
+    c = np.empty(6)
+    for k in range(6):
+        c[k] = ring[last, 1 + k] + h * (ring[last, 7 + k] + vel[k])
+    if stamp == t0:
+        slot = last
+    else:
+        slot = (head + count) % cap
+        count += 1
+    ring[slot, 0] = stamp
+    for k in range(6):
+        ring[slot, 1 + k] = c[k]
+        ring[slot, 7 + k] = vel[k]
+    start = stamp - s[B_WINDOW]
+    while count > 2 and ring[(head + 1) % cap, 0] <= start:
+        head = (head + 1) % cap
+        count -= 1
+    s[B_HEAD] = float(head)
+    s[B_COUNT] = float(count)
+    old = head
+    t_old = ring[old, 0]
+    nxt = (head + 1) % cap
+    cut = t_old < start and count > 1
+    sv = start - t_old
+    kk = 0.5 * sv * sv / (ring[nxt, 0] - t_old) if cut else 0.0
+    for k in range(6):
+        o = ring[old, 1 + k]
+        if cut:  # the part of the first interval before the window's start
+            w = ring[old, 7 + k]
+            o = o + sv * w + kk * (ring[nxt, 7 + k] - w)
+        s[B_DISP + k] = c[k] - o
+    d = s[B_DISP : B_DISP + 6]
+    n_adm = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    n_h = math.sqrt(d[3] * d[3] + d[4] * d[4] + d[5] * d[5])
+    alpha = 1.0 - n_adm / (n_h + s[B_EPS])
+    alpha = 0.0 if alpha < 0.0 else (1.0 if alpha > 1.0 else alpha)
+    s[B_ALPHA] = alpha
+    return alpha
+
+
+# ---------------------------------------------------------------------- reference
+# state array of ReferenceGenerator (R_SIZE floats)
+R_P = 0  # (3) p_d [m]
+R_R = 3  # (9) R_d row-major
+R_V = 12  # (3) the velocity held over the current period [m/s]
+R_SIZE = 15
+
+
+@njit
+def reference_advance(s: np.ndarray, vx: float, vy: float, vz: float, dt: float) -> None:
+    """``p_d += v_held dt``, then hold ``v`` for the coming period."""
+    for k in range(3):
+        s[R_P + k] += s[R_V + k] * dt
+    s[R_V], s[R_V + 1], s[R_V + 2] = vx, vy, vz
+
+
+# ---------------------------------------------------------------------- carrier
+NEEDS_ROOM = -2  # the blender's ring is full: grow it and call again (nothing changed)
+INVALID_INPUT = -3  # an input is not finite (nothing changed); which one: ``ctl[C_BAD]``
+
+# ``ctl`` (C_SIZE floats): the step's scalars in, and what it reports back
+C_STAMP = 0  # [s]
+C_DT = 1  # since the previous step [s] (0 on the first)
+C_DT_BOUNDS = 2  # for the position-limit bounds [s]
+C_LEASH = 3  # max |p_d - p| [m]
+C_ANCHOR = 4  # 1: re-anchor the reference at the measured pose
+C_HAND = 5  # 1: the hand velocity enters v_d
+C_TRY = 6  # 1: try the unconstrained shortcut
+C_BAD = 7  # out: 1 force, 2 q, 3 hand not finite
+C_ALPHA = 8  # out
+C_VADM = 9  # (3) out [m/s]
+C_VD = 12  # (3) out [m/s]
+C_BODY = 15  # (3) out: the base twist in the body frame (when no solver ran)
+C_RD = 18  # (9) out: R_d row-major
+C_ERR = 27  # (6) out: the pose error [m, rad]
+C_PD = 33  # (3) out: p_d [m]
+C_SIZE = 36
+
+
+@njit
+def carrier_step(
+    adm: np.ndarray,
+    blend: np.ndarray,
+    ring: np.ndarray,
+    ref: np.ndarray,
+    force: np.ndarray,
+    hand: np.ndarray,
+    q: np.ndarray,
+    ctl: np.ndarray,
+    links: np.ndarray,
+    frames: np.ndarray,
+    joint: np.ndarray,
+    task: np.ndarray,
+    poly: np.ndarray,
+    scal: np.ndarray,
+    inp: np.ndarray,
+    out: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    H: np.ndarray,
+    f: np.ndarray,
+) -> int:
+    """Admittance, alpha, reference and CLIK for one step (the carrier's body).
+
+    Returns :func:`clik_step`'s code, or ``NEEDS_ROOM`` / ``INVALID_INPUT`` before any
+    state has changed.
+    """
+    n = q.shape[0]
+    use_hand = ctl[C_HAND] != 0.0
+    for k in range(3):
+        if not math.isfinite(force[k]):
+            ctl[C_BAD] = 1.0
+            return INVALID_INPUT
+    for k in range(n):
+        if not math.isfinite(q[k]):
+            ctl[C_BAD] = 2.0
+            return INVALID_INPUT
+    if use_hand:
+        for k in range(3):
+            if not math.isfinite(hand[k]):
+                ctl[C_BAD] = 3.0
+                return INVALID_INPUT
+    stamp = ctl[C_STAMP]
+    if blender_full(blend, ring, stamp):
+        return NEEDS_ROOM
+    ctl[C_BAD] = 0.0
+    dt = ctl[C_DT]
+    admittance_step(adm, force[0], force[1], force[2], dt)
+    ax, ay, az = adm[A_V], adm[A_V + 1], adm[A_V + 2]
+    if use_hand:
+        hx, hy, hz = hand[0], hand[1], hand[2]
+    else:  # admittance only; the window keeps integrating v_h = 0
+        hx = hy = hz = 0.0
+    alpha = blender_step(blend, ring, ax, ay, az, hx, hy, hz, stamp)
+    if not use_hand:
+        alpha = 0.0
+    vx, vy, vz = ax + alpha * hx, ay + alpha * hy, az + alpha * hz
+    anchor = ctl[C_ANCHOR] != 0.0
+    if not anchor:
+        reference_advance(ref, vx, vy, vz, dt)
+    # the CLIK's input: q, p_d, R_d, [v_d; 0], dt, leash, anchor, shortcut
+    for k in range(n):
+        inp[k] = q[k]
+    for k in range(12):
+        inp[n + k] = ref[R_P + k]
+    inp[n + 12], inp[n + 13], inp[n + 14] = vx, vy, vz
+    inp[n + 15] = inp[n + 16] = inp[n + 17] = 0.0
+    inp[n + 18] = ctl[C_DT_BOUNDS]
+    inp[n + 19] = ctl[C_LEASH]
+    inp[n + 20] = ctl[C_ANCHOR]
+    inp[n + 21] = ctl[C_TRY]
+    code = clik_step(links, frames, joint, task, poly, scal, inp, out, lower, upper, H, f)
+    if code < 0:
+        return code
+    # the reference follows the leash (or the anchor: x_d jumps to the measured pose)
+    for k in range(3):
+        ref[R_P + k] = out[n + 18 + k]
+    if anchor:
+        for k in range(9):
+            ref[R_R + k] = out[n + 9 + k]
+        ref[R_V], ref[R_V + 1], ref[R_V + 2] = vx, vy, vz
+    ctl[C_ALPHA] = alpha
+    ctl[C_VADM], ctl[C_VADM + 1], ctl[C_VADM + 2] = ax, ay, az
+    ctl[C_VD], ctl[C_VD + 1], ctl[C_VD + 2] = vx, vy, vz
+    for k in range(9):
+        ctl[C_RD + k] = ref[R_R + k]
+    for k in range(6):
+        ctl[C_ERR + k] = out[n + k]
+    for k in range(3):
+        ctl[C_PD + k] = ref[R_P + k]
+    c, s = math.cos(q[2]), math.sin(q[2])
+    bx, by, bw = out[0], out[1], out[2]
+    ctl[C_BODY], ctl[C_BODY + 1], ctl[C_BODY + 2] = c * bx + s * by, c * by - s * bx, bw
+    return code

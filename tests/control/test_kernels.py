@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from obstaware import _jit
 from obstaware.control import UR16E_Q_DEF, KairosKinematics, WholeBodyCLIK
-from obstaware.control import clik_kernel as kernel
+from obstaware.control import kernels as kernel
 
 KIN = KairosKinematics()
 Q_DEF = np.array([0.0, 0.0, 0.0, *UR16E_Q_DEF])
@@ -139,3 +139,89 @@ def test_leash_and_anchor() -> None:
     clik._solve([*base, 0.05, 1.0])  # anchor: the reference is the measured pose
     np.testing.assert_allclose(clik._out[9 + 18 : 9 + 21], T[:3, 3], atol=1e-12)
     np.testing.assert_allclose(clik.last_error, 0.0, atol=1e-12)
+
+
+def reference_alpha(samples: list[tuple[float, np.ndarray, np.ndarray]], window: float, eps: float) -> float:
+    """alpha of Eq. 3 over the last ``window`` s, by the trapezoid rule with the window's
+    edge interpolated linearly (an independent, slow re-statement)."""
+    t_end = samples[-1][0]
+    start = max(t_end - window, samples[0][0])
+    da, dh = np.zeros(3), np.zeros(3)
+    for (t0, a0, h0), (t1, a1, h1) in zip(samples, samples[1:]):
+        lo, hi = max(t0, start), t1
+        if hi <= lo or t1 == t0:
+            continue
+        # velocities at lo and hi on the segment's line
+        wa = (lo - t0) / (t1 - t0)
+        a_lo, h_lo = a0 + wa * (a1 - a0), h0 + wa * (h1 - h0)
+        da += 0.5 * (hi - lo) * (a_lo + a1)
+        dh += 0.5 * (hi - lo) * (h_lo + h1)
+    alpha = 1.0 - np.linalg.norm(da) / (np.linalg.norm(dh) + eps)
+    return float(min(max(alpha, 0.0), 1.0))
+
+
+def test_blender_ring_grows_past_its_first_size_without_changing_alpha() -> None:
+    from obstaware.control import AdaptiveBlender
+
+    blender = AdaptiveBlender()
+    first = blender._ring.shape[0]
+    rng = np.random.default_rng(9)
+    samples = []
+    t = 0.0
+    for k in range(4 * first):  # 5 kHz: four times more samples per window than at 500 Hz
+        t += rng.uniform(0.5e-4, 3e-4)
+        a = np.array([0.2 * math.sin(3 * t), 0.05, 0.0]) + rng.normal(0, 0.01, 3)
+        h = np.array([0.3, 0.1 * math.cos(2 * t), 0.0]) + rng.normal(0, 0.01, 3)
+        samples.append((t, a, h))
+        _, alpha = blender.update(a, h, t)
+        if k % 97 == 0 or k > 4 * first - 3:
+            expected = reference_alpha(samples, blender.config.window, blender.config.eps)
+            assert alpha == pytest.approx(expected, abs=1e-9)
+    assert blender._ring.shape[0] > first
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.floats(-300, 300), st.floats(-300, 300), st.floats(0.0, 0.05)),
+        min_size=1,
+        max_size=40,
+    ),
+    st.floats(0.0, 20.0),
+    st.one_of(st.none(), st.floats(0.1, 50.0)),
+)
+def test_admittance_kernel_equals_its_python_semantics(
+    steps: list[tuple[float, float, float]], deadband: float, cutoff: float | None
+) -> None:
+    from obstaware.control import AdmittanceController
+
+    adm = AdmittanceController(deadband=deadband, cutoff_hz=cutoff)
+    adm.tare([1.0, -2.0, 0.5])
+    s_py = adm._s.copy()
+    for fx, fy, dt in steps:
+        kernel.admittance_step(adm._s, fx, fy, 3.0, dt)
+        kernel.admittance_step.py_func(s_py, fx, fy, 3.0, dt)
+        np.testing.assert_allclose(adm._s, s_py, rtol=1e-13, atol=1e-15)
+
+
+def test_carrier_kernel_equals_its_python_semantics() -> None:
+    """The fused step, compiled and as plain Python, from the same state: same everything."""
+    from obstaware.control import CollaborativeCarrier
+
+    fast, slow = CollaborativeCarrier(), CollaborativeCarrier()
+    slow._kernel = kernel.carrier_step.py_func
+    rng = np.random.default_rng(2)
+    q = Q_DEF.copy()
+    t = 0.0
+    for k in range(300):
+        t += 0.002 + rng.uniform(-3e-4, 3e-4)
+        force = [300.0 if k < 120 else 25.0, 10.0 * math.sin(t), 0.0]
+        hand = None if k % 50 < 5 else [0.1, 0.02, 0.0]
+        a = fast.step(force, hand, q, t)
+        b = slow.step(force, hand, q, t)
+        assert not a.stop and not b.stop
+        np.testing.assert_allclose(a.qdot, b.qdot, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(a.T_d, b.T_d, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(a.pose_error, b.pose_error, rtol=1e-10, atol=1e-12)
+        assert a.alpha == pytest.approx(b.alpha, abs=1e-12)
+        q = q + a.qdot * 0.002
