@@ -12,6 +12,11 @@ Baselines measured in the same process, on the same simulated duration:
 * ``0.1 deg lasers``: the full run at the microScan3's finest resolution (2751 beams
   per scan instead of the default 551).
 
+It also prints the split of the full run's wall time per simulated second (what each
+part costs at real time; at the issue's 20x the budget is 50 ms): the Collaborative
+Carrying Module's steps, the Obstacle Warning Module's updates, and the simulation's
+own rest (the lasers, then the world, the operator, the contacts and the log).
+
 The configurations run interleaved ``--repeat`` times and each keeps its best wall time
 (the machine may be shared). Usage::
 
@@ -85,6 +90,18 @@ def main() -> None:
         print(f"  {stage:20s} {secs:6.3f} s  {100 * secs / timing['wall_time_s']:5.1f} %")
     for name, ms in timing["per_call_ms"].items():
         print(f"  per {name:15s} {ms:7.3f} ms")
+    st, sim_s = timing["stages_s"], timing["simulated_s"]
+    per_s = {  # wall time per simulated second [ms]
+        "carrier steps": 1e3 * st["carrier"] / sim_s,
+        "warning-module updates": 1e3 * st["warning_module"] / sim_s,
+        "simulation (own rest)": 1e3 * (st["lidar"] + st["world_operator_log"]) / sim_s,
+    }
+    print("per simulated second (budget at 20x: 50 ms):")
+    for name, ms in per_s.items():
+        print(f"  {name:24s} {ms:6.1f} ms")
+    print(f"    of which lasers         {1e3 * st['lidar'] / sim_s:6.1f} ms")
+    print(f"    world, operator, log    {1e3 * st['world_operator_log'] / sim_s:6.1f} ms")
+    print(f"  {'total':24s} {sum(per_s.values()):6.1f} ms")
     print(f"baseline without the warning module: {rt['baseline']:.1f}x real time; "
           f"full / baseline wall time per simulated second = {rt['baseline'] / rt['full']:.2f}")
     s1 = best["hires"][2]

@@ -14,7 +14,8 @@ import pytest
 
 from obstaware.cli import main as cli_main
 from obstaware.geometry.footprint import PAPER_T_BASE_FOOTPRINT, Footprint
-from obstaware.sim.runner import SimResult, Simulation, write_outputs
+from obstaware.geometry.regions import Region
+from obstaware.sim.runner import REGION_CODES, SimResult, Simulation, write_outputs
 from obstaware.sim.scenario import Scenario, load_scenario
 
 _CACHE: dict[tuple[str, str, bool], SimResult] = {}
@@ -68,9 +69,13 @@ def test_paper_right_tells_the_papers_story() -> None:
     # the front warning is strong (participant A waited for it)
     assert max(e["peak_intensity"] for e in ep if e["region"] == "front") > 0.8
     # then the dyad moved left (+y), around obstacle 1, and the belt warned on the right
+    # (checked on the log, not as "the last region is right": whether the room's left wall
+    # is felt once obstacle 1 is passed depends on the exact path, which floating-point
+    # differences of 1e-14 in the controller were seen to change)
     after = t > t_front
-    assert r.log["base_y"][after].max() > 0.6
-    assert seq[-1] == "right"
+    right_on = r.log["region"] == REGION_CODES[Region.RIGHT]
+    assert "right" in seq[i_front:]
+    assert r.log["base_y"][after & right_on].max() > 0.6
     # Algorithm 1 held its region at least once (the shaded intervals of Fig. 5)
     assert s["held_by_hysteresis_s"] > 0.0
 

@@ -1,11 +1,12 @@
 """Simulated 2D safety laser scanners (microScan3-like), ray-cast against the world.
 
 Each scanner casts its beams in its scan plane (0.3 m above the floor on the Kairos)
-against line segments (walls, box sides) and circles (the operator's legs), vectorised
-over all beams and all objects at once (:func:`raycast`). A beam returns the nearest hit; beyond
-``range_max`` (or no hit) it reads ``+inf`` ("no return", like the ROS driver); a
-dropout reads NaN (invalid). Gaussian range noise and dropouts come from a seeded
-generator, so a run is repeatable.
+against line segments (walls, box sides) and circles (the operator's legs): one
+compiled kernel (:func:`cast_beams`) per scan takes every beam against every object,
+culls the box sides that face away, adds the noise and applies the dropouts and the
+range limits. A beam returns the nearest hit; beyond ``range_max`` (or no hit) it reads
+``+inf`` ("no return", like the ROS driver); a dropout reads NaN (invalid). Gaussian
+range noise and dropouts come from a seeded generator, so a run is repeatable.
 
 The output is a :class:`~obstaware.Scan` in the laser frame, exactly what the real
 scanner adapter produces, so the perception code cannot tell the difference.
@@ -19,10 +20,124 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from obstaware._jit import njit
 from obstaware.errors import ConfigurationError
 from obstaware.perception.scan import LaserMount, Scan
 
-__all__ = ["RayScene", "SimulatedLidar", "raycast"]
+__all__ = ["RayScene", "SimulatedLidar", "cast_beams", "raycast", "segment_columns"]
+
+_NO_CIRCLES = np.empty((0, 3))
+_NO_DRAWS = np.empty(0)
+_EMPTY_PARAMS = np.array([-math.inf, math.inf, 0.0, 0.0])
+
+
+@njit
+def cast_beams(ox: float, oy: float, c: float, s: float, rotate: bool, trig: np.ndarray,
+               cols: np.ndarray, one_sided: np.ndarray, m: int, circles: np.ndarray, k: int,
+               params: np.ndarray, noise: np.ndarray, drop_u: np.ndarray, out: np.ndarray) -> None:
+    """Range of every beam of one scan into ``out`` (the kernel behind :func:`raycast`).
+
+    Ray ``o + t d`` (``d`` unit) against segment ``a + u e`` (``e = b - a``, ``u`` in
+    [0, 1]): with ``w = a - o`` and ``x`` the 2D cross product, ``t = (w x e) / (d x e)``
+    and ``u = (w x d) / (d x e)``; a hit needs ``t > 0`` and ``0 <= u <= 1``. Against a
+    circle of centre ``c`` and radius ``r``: ``t = d.w - sqrt((d.w)^2 - |w|^2 + r^2)``
+    with ``w = c - o``. Each beam keeps its smallest ``t`` (``+inf``: no hit). Then, per
+    beam, ``r = t + noise_std * noise``, ``r > range_max`` reads ``+inf``, ``r < range_min``
+    NaN, and ``drop_u < dropout_prob`` NaN.
+
+    Args:
+        ox, oy: ray origin in the world frame [m].
+        c, s: cosine and sine of the laser's yaw in the world frame.
+        rotate: True: the directions are ``trig[0:2]`` (cos, sin of the bearings in the
+            laser frame) rotated by the yaw, written into ``trig[2:4]``; False: they are
+            already in ``trig[2:4]`` (unit vectors in the world frame).
+        trig: shape (4, N), see ``rotate``.
+        cols: shape (M', 4), rows ``[ax, ay, ex, ey]`` [m] (see :func:`segment_columns`);
+            only the first ``m`` rows are used.
+        one_sided: shape (M',), True for the sides of closed counter-clockwise outlines:
+            skipped when the origin is not on their outer side (back-face culling).
+        m: number of segments used.
+        circles: shape (K', 3), rows ``[cx, cy, r]`` [m]; the first ``k`` are used.
+        k: number of circles used.
+        params: ``[range_min, range_max, noise_std, dropout_prob]`` [m, m, m, -].
+        noise: standard normal draws, shape (N,) (read only when noise_std > 0).
+        drop_u: uniform draws in [0, 1), shape (N,) (read only when dropout_prob > 0).
+        out: shape (N,), receives the ranges [m].
+    """
+    n = out.shape[0]
+    if rotate:
+        for i in range(n):
+            ca = trig[0, i]
+            sa = trig[1, i]
+            trig[2, i] = ca * c - sa * s
+            trig[3, i] = ca * s + sa * c
+    for i in range(n):
+        out[i] = math.inf
+    for j in range(m):
+        ax = cols[j, 0]
+        ay = cols[j, 1]
+        ex = cols[j, 2]
+        ey = cols[j, 3]
+        # the outward normal of a CCW side a -> b is (ey, -ex): keep it if o is outside
+        if one_sided[j] and not (ox - ax) * ey - (oy - ay) * ex > 0.0:
+            continue
+        wx = ax - ox
+        wy = ay - oy
+        num = wx * ey - wy * ex                          # w x e
+        for i in range(n):
+            dx = trig[2, i]
+            dy = trig[3, i]
+            den = ey * dx - ex * dy                      # d x e
+            if den == 0.0:
+                continue                                 # parallel: no hit (t = +-inf)
+            inv = 1.0 / den
+            t = num * inv
+            u = (wx * dy - wy * dx) * inv                # (w x d) / (d x e)
+            if t > 0.0 and u >= u * u and t < out[i]:    # u * u <= u: 0 <= u <= 1
+                out[i] = t
+    for j in range(k):
+        wx = circles[j, 0] - ox
+        wy = circles[j, 1] - oy
+        r = circles[j, 2]
+        q = (wx * wx + wy * wy) - r * r
+        for i in range(n):
+            b = wx * trig[2, i] + wy * trig[3, i]        # d . w
+            disc = b * b - q
+            if disc >= 0.0:
+                t = b - math.sqrt(disc)
+                if t > 0.0 and t < out[i]:
+                    out[i] = t
+    range_min = params[0]
+    range_max = params[1]
+    noise_std = params[2]
+    dropout = params[3]
+    for i in range(n):
+        r = out[i]
+        if noise_std > 0.0:
+            r = r + noise_std * noise[i]
+        if r > range_max:
+            r = math.inf
+        if r < range_min:
+            r = math.nan
+        if dropout > 0.0 and drop_u[i] < dropout:
+            r = math.nan
+        out[i] = r
+
+
+def segment_columns(segments: npt.ArrayLike) -> np.ndarray:
+    """Segments ``[ax, ay, bx, by]`` (M, 4) as the rows ``[ax, ay, ex, ey]`` (``e = b - a``)
+    that :func:`cast_beams` reads, shape (M, 4), C-contiguous float64 [m]."""
+    seg = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
+    cols = np.empty((seg.shape[0], 4))
+    cols[:, :2] = seg[:, :2]
+    cols[:, 2:] = seg[:, 2:] - seg[:, :2]
+    return cols
+
+
+def _circles(circles: np.ndarray | None) -> np.ndarray:
+    if circles is None:
+        return _NO_CIRCLES
+    return np.ascontiguousarray(np.asarray(circles, dtype=np.float64).reshape(-1, 3))
 
 
 @dataclass
@@ -39,50 +154,20 @@ class RayScene:
     segments: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))
     circles: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))
     one_sided: np.ndarray | None = None
-    # rows ax, ay, ex, ey (e = b - a) of the segments, computed once (see _columns), and
-    # (index, ax, ay, ex, ey) of the one-sided ones as floats for the culling
-    _cols: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
-    _sides: tuple[list[int], list[tuple[int, float, float, float, float]]] | None = field(
+    # (cols, one_sided, circles) as cast_beams reads them, computed once (see columns)
+    _prepared: tuple[np.ndarray, np.ndarray, np.ndarray] | None = field(
         default=None, init=False, repr=False, compare=False)
 
-    def with_circles(self, circles: np.ndarray) -> RayScene:
-        """The same segments (and their precomputed columns) with other circles."""
-        out = RayScene(segments=self.segments, circles=circles, one_sided=self.one_sided)
-        out._cols = self._columns()
-        out._sides = self._one_sided_floats()
-        return out
-
-    def _columns(self) -> np.ndarray:
-        """(4, M): the rows ``ax, ay, ex, ey`` of the segments (e = b - a)."""
-        if self._cols is None:
-            seg = np.asarray(self.segments, dtype=np.float64).reshape(-1, 4)
-            cols = np.empty((4, seg.shape[0]))
-            cols[0], cols[1] = seg[:, 0], seg[:, 1]
-            cols[2], cols[3] = seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]
-            self._cols = cols
-        return self._cols
-
-    def _one_sided_floats(self) -> tuple[list[int], list[tuple[int, float, float, float, float]]]:
-        """Indices of the two-sided segments, and (index, ax, ay, ex, ey) of the others."""
-        if self._sides is None:
-            cols = self._columns()
-            one = (np.zeros(cols.shape[1], dtype=bool) if self.one_sided is None
-                   else np.asarray(self.one_sided, dtype=bool))
-            two_sided = np.flatnonzero(~one).tolist()
-            sides = [(i, *cols[:, i].tolist()) for i in np.flatnonzero(one).tolist()]
-            self._sides = (two_sided, sides)  # type: ignore[assignment]
-        return self._sides  # type: ignore[return-value]
-
-    def _facing_columns(self, origin: tuple[float, float]) -> np.ndarray:
-        """:meth:`facing` as (4, m) rows ``ax, ay, ex, ey`` (same segments, same order)."""
-        cols = self._columns()
-        if self.one_sided is None:
-            return cols
-        # a dozen sides: cheaper in floats than in numpy calls
-        two_sided, sides = self._one_sided_floats()
-        ox, oy = origin
-        keep = sorted(two_sided + [i for i, ax, ay, ex, ey in sides if (ox - ax) * ey - (oy - ay) * ex > 0.0])
-        return cols[:, keep]
+    def columns(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The scene as :func:`cast_beams` reads it: segment columns (M, 4), the
+        one-sided mask (M,) and the circles (K, 3), computed on first use."""
+        if self._prepared is None:
+            cols = segment_columns(self.segments)
+            m = cols.shape[0]
+            one = (np.zeros(m, dtype=np.bool_) if self.one_sided is None
+                   else np.ascontiguousarray(np.asarray(self.one_sided, dtype=np.bool_).reshape(m)))
+            self._prepared = (cols, one, _circles(self.circles))
+        return self._prepared
 
     def facing(self, origin: tuple[float, float]) -> np.ndarray:
         """The segments a laser at ``origin`` can hit first.
@@ -90,6 +175,7 @@ class RayScene:
         ``one_sided`` marks sides of closed counter-clockwise outlines (boxes): a ray
         from outside always meets such a box on a side that faces it, so the sides
         facing away are dropped (back-face culling; about half the box sides).
+        :func:`cast_beams` does the same test per side.
         """
         if self.one_sided is None:
             return self.segments
@@ -107,10 +193,7 @@ def raycast(
 ) -> np.ndarray:
     """Distance along each ray to the first segment or circle it hits.
 
-    Ray ``o + t d`` (``d`` unit) against segment ``a + s (b - a)``, ``s`` in [0, 1]:
-    with ``e = b - a``, ``w = a - o`` and ``x`` the 2D cross product,
-    ``t = (w x e) / (d x e)`` and ``s = (w x d) / (d x e)``. Against a circle of centre
-    ``c`` and radius ``r``: ``t = d.w - sqrt((d.w)^2 - |w|^2 + r^2)`` with ``w = c - o``.
+    Every segment is two-sided here; see :func:`cast_beams` for the equations.
 
     Args:
         origin: ray origin, shape (2,) [m].
@@ -122,43 +205,16 @@ def raycast(
         Shape (N,): the distance [m] to the first hit, ``+inf`` where nothing is hit.
     """
     ox, oy = np.asarray(origin, dtype=np.float64).reshape(2).tolist()
-    seg = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
-    cols = np.empty((4, seg.shape[0]))
-    cols[0], cols[1] = seg[:, 0], seg[:, 1]
-    cols[2], cols[3] = seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]
-    return _raycast(ox, oy, directions.T, cols, circles)
-
-
-def _raycast(ox: float, oy: float, dT: np.ndarray, cols: np.ndarray,
-             circles: np.ndarray | None) -> np.ndarray:
-    """:func:`raycast` with the directions as (2, N) and the segments as rows
-    ``ax, ay, ex, ey`` (4, M)."""
-    n = dT.shape[1]
-    m = cols.shape[1]
-    best: np.ndarray | None = None
-    if m:                                                # objects x beams layout,
-        ax, ay, ex, ey = cols                            # so reductions run over rows
-        wx, wy = ax - ox, ay - oy
-        # one product gives both d x e (first m rows) and w x d (last m rows)
-        A = np.empty((2 * m, 2))
-        A[:m, 0], A[:m, 1] = ey, -ex
-        A[m:, 0], A[m:, 1] = -wy, wx
-        P = A @ dT                                       # (2M, N)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv = 1.0 / P[:m]
-            t = (wx * ey - wy * ex)[:, None] * inv       # (w x e) / (d x e)
-            s = P[m:] * inv                              # (w x d) / (d x e)
-            # keep t > 0 and 0 <= s <= 1
-            best = np.where((t > 0.0) & (s >= s * s), t, np.inf).min(axis=0)
-    if circles is not None and circles.shape[0]:
-        w = circles[:, :2] - (ox, oy)                    # (K, 2)
-        b = w @ dT                                       # (K, N): d . w
-        disc = b * b - (np.einsum("ij,ij->i", w, w) - circles[:, 2] ** 2)[:, None]
-        with np.errstate(invalid="ignore"):
-            t = b - np.sqrt(disc)
-        hit = np.where((disc >= 0.0) & (t > 0.0), t, np.inf).min(axis=0)
-        best = hit if best is None else np.minimum(best, hit)
-    return np.full(n, np.inf) if best is None else best
+    d = np.asarray(directions, dtype=np.float64).reshape(-1, 2)
+    n = d.shape[0]
+    trig = np.empty((4, n))
+    trig[2:] = d.T
+    cols = segment_columns(segments)
+    circ = _circles(circles)
+    out = np.empty(n)
+    cast_beams(ox, oy, 1.0, 0.0, False, trig, cols, np.zeros(cols.shape[0], dtype=np.bool_),
+               cols.shape[0], circ, circ.shape[0], _EMPTY_PARAMS, _NO_DRAWS, _NO_DRAWS, out)
+    return out
 
 
 class SimulatedLidar:
@@ -173,6 +229,8 @@ class SimulatedLidar:
         noise_std: 1-sigma Gaussian range noise [m].
         dropout_prob: probability that a beam is invalid (NaN) [-].
         rng: the random generator for noise and dropouts (seed it for repeatable runs).
+            Each scan draws N standard normals (if ``noise_std > 0``), then N uniforms
+            (if ``dropout_prob > 0``).
 
     Raises:
         ConfigurationError: a parameter is out of range.
@@ -208,14 +266,21 @@ class SimulatedLidar:
         self.angle_increment = math.radians(resolution_deg)
         self.angle_min = -0.5 * (n - 1) * self.angle_increment
         self.angles = self.angle_min + self.angle_increment * np.arange(n)
-        self._cos = np.cos(self.angles)
-        self._sin = np.sin(self.angles)
-        self._dirs_t = np.empty((2, n))
+        # rows cos, sin of the bearings, then the world-frame directions of the last scan
+        self._trig = np.empty((4, n))
+        self._trig[0] = np.cos(self.angles)
+        self._trig[1] = np.sin(self.angles)
         self.range_min = float(range_min)
         self.range_max = float(range_max)
         self.noise_std = float(noise_std)
         self.dropout_prob = float(dropout_prob)
+        self._params = np.array([self.range_min, self.range_max, self.noise_std, self.dropout_prob])
+        self._noise = np.zeros(n)
+        self._drop_u = np.zeros(n)
+        self._out = np.empty(n)
         self.rng = rng if rng is not None else np.random.default_rng(0)
+        m = self.mount
+        self._mount_floats = (float(m.x), float(m.y), float(m.yaw))
 
     @property
     def n_beams(self) -> int:
@@ -225,30 +290,43 @@ class SimulatedLidar:
         """The scanner's pose (x, y, yaw) in the world frame for a base pose (x, y, yaw)."""
         bx, by, byaw = base_pose
         c, s = math.cos(byaw), math.sin(byaw)
-        m = self.mount
-        return (bx + c * m.x - s * m.y, by + s * m.x + c * m.y, byaw + m.yaw)
+        mx, my, myaw = self._mount_floats
+        return (bx + c * mx - s * my, by + s * mx + c * my, byaw + myaw)
 
     def true_ranges(self, base_pose: tuple[float, float, float], scene: RayScene) -> np.ndarray:
         """Noise-free distances along each beam, ``+inf`` for no hit, shape (N,) [m]."""
         lx, ly, lyaw = self.pose_odom(base_pose)
-        c, s = math.cos(lyaw), math.sin(lyaw)
-        d = self._dirs_t                                 # (2, N), rows contiguous
-        np.subtract(self._cos * c, self._sin * s, out=d[0])
-        np.add(self._cos * s, self._sin * c, out=d[1])
-        return _raycast(lx, ly, d, scene._facing_columns((lx, ly)), scene.circles)
+        cols, one, circ = scene.columns()
+        out = np.empty(self._out.shape[0])
+        cast_beams(lx, ly, math.cos(lyaw), math.sin(lyaw), True, self._trig, cols, one,
+                   cols.shape[0], circ, circ.shape[0], _EMPTY_PARAMS, _NO_DRAWS, _NO_DRAWS, out)
+        return out
 
     def scan(self, base_pose: tuple[float, float, float], scene: RayScene, stamp: float) -> Scan:
         """One scan taken at ``stamp`` [s] with the base at ``base_pose`` (x, y, yaw) in odom."""
-        r = self.true_ranges(base_pose, scene)
-        n = r.shape[0]
+        cols, one, circ = scene.columns()
+        return self.scan_columns(base_pose, cols, one, cols.shape[0], circ, circ.shape[0], stamp)
+
+    def scan_columns(self, base_pose: tuple[float, float, float], cols: np.ndarray,
+                     one_sided: np.ndarray, m: int, circles: np.ndarray, k: int,
+                     stamp: float) -> Scan:
+        """:meth:`scan` against a scene given as :func:`cast_beams` reads it (the first
+        ``m`` rows of ``cols`` and ``one_sided``, the first ``k`` of ``circles``)."""
+        bx, by, byaw = base_pose
+        c, s = math.cos(byaw), math.sin(byaw)
+        mx, my, myaw = self._mount_floats
+        lyaw = byaw + myaw
         if self.noise_std > 0.0:
-            r = r + self.rng.normal(0.0, self.noise_std, n)
-        r[r > self.range_max] = np.inf
-        r[r < self.range_min] = np.nan
+            self.rng.standard_normal(out=self._noise)
         if self.dropout_prob > 0.0:
-            r[self.rng.random(n) < self.dropout_prob] = np.nan
+            self.rng.random(out=self._drop_u)
+        out = self._out
+        cast_beams(bx + c * mx - s * my, by + s * mx + c * my, math.cos(lyaw), math.sin(lyaw),
+                   True, self._trig, cols, one_sided, m, circles, k, self._params, self._noise,
+                   self._drop_u, out)
+        # Scan copies the ranges into its own read-only array
         return Scan(
-            ranges=r,
+            ranges=out,
             angle_min=self.angle_min,
             angle_increment=self.angle_increment,
             range_min=self.range_min,

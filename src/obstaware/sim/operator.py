@@ -38,12 +38,14 @@ import math
 from bisect import bisect_left
 from collections import deque
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
+from obstaware._jit import njit
 from obstaware.geometry.regions import Region
 from obstaware.sim.scenario import CarriedBox, OperatorModel
-from obstaware.sim.world import rectangle
+from obstaware.sim.world import hypot2, rectangle
 
 __all__ = ["SimulatedOperator"]
 
@@ -60,10 +62,27 @@ _RECOGNITION = 0.15
 _CORRIDOR_MEMORY = 2.5
 #: ... and drifts away from a side only when it vibrates at least this strongly [-].
 _CORRIDOR_INTENSITY = 0.85
+_TWO_PI = 2.0 * math.pi
 
 
 def _stamp(entry: tuple[float, Region | None, float]) -> float:
     return entry[0]
+
+
+class _StateSlot:
+    """An attribute of :class:`SimulatedOperator` that is one float of its state array."""
+
+    def __init__(self, i: int, doc: str) -> None:
+        self._i = i
+        self.__doc__ = doc
+
+    def __get__(self, obj: Any, owner: Any = None) -> Any:
+        if obj is None:
+            return self
+        return obj.state.item(self._i)
+
+    def __set__(self, obj: Any, value: float) -> None:
+        obj.state[self._i] = value
 
 
 class SimulatedOperator:
@@ -89,13 +108,12 @@ class SimulatedOperator:
         self.model = model
         self.params = model.persona_params()
         self.box = box
-        self.x, self.y = float(start_xy[0]), float(start_xy[1])
-        self.yaw = 0.0
-        self.vx = self.vy = 0.0          # pelvis velocity actually reached [m/s]
-        self.cmd_vx = self.cmd_vy = 0.0  # what the operator wants [m/s]
+        #: ``[x, y, vx, vy, cmd_vx, cmd_vy, phase, yaw]``: the pelvis [m], its velocity
+        #: [m/s], the wanted velocity [m/s], the gait phase [rad] and the heading [rad],
+        #: updated in place by :func:`walk` (read them as the attributes of those names)
+        self.state = np.array([float(start_xy[0]), float(start_xy[1]), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
         self.hand_z = float(hand_z)
         self.finish_line_x = float(finish_line_x)
-        self.phase = 0.0
         self.mode = "forward"
         self.side = 0
         self._clear_y: float | None = None
@@ -116,6 +134,21 @@ class SimulatedOperator:
         self._half_fov = half_fov
         # The box's near side (at the hands) hides everything within this half-angle.
         self._hidden_half_angle = math.atan2(box.width / 2.0, max(box.hand_x, 1e-3))
+        self._decision_period = float(model.decision_period)
+        #: what :func:`walk` reads: ``[max_accel, max_push_force, step_length]``
+        self.walk_params = np.array([model.max_accel, model.max_push_force, model.step_length],
+                                    dtype=np.float64)
+
+    # -- state -----------------------------------------------------------------------
+
+    x = _StateSlot(0, "pelvis x in odom [m]")
+    y = _StateSlot(1, "pelvis y in odom [m]")
+    vx = _StateSlot(2, "pelvis velocity actually reached, x [m/s]")
+    vy = _StateSlot(3, "pelvis velocity actually reached, y [m/s]")
+    cmd_vx = _StateSlot(4, "the velocity the operator wants, x [m/s]")
+    cmd_vy = _StateSlot(5, "the velocity the operator wants, y [m/s]")
+    phase = _StateSlot(6, "gait phase [rad]")
+    yaw = _StateSlot(7, "heading in odom [rad]")
 
     # -- body ----------------------------------------------------------------------
 
@@ -125,12 +158,11 @@ class SimulatedOperator:
 
     def hand_point(self) -> tuple[float, float, float]:
         """The middle of the box's near side, held by the hands, world frame (3,) [m]."""
-        hx = self.box.hand_x
-        return (self.x + math.cos(self.yaw) * hx, self.y + math.sin(self.yaw) * hx, self.hand_z)
+        return hand_point(self.state, self.box.hand_x, self.hand_z)
 
     def hand_velocity(self) -> tuple[float, float, float]:
         """The hands' velocity (what the MoCap suit reports), world frame (3,) [m/s]."""
-        return (self.vx, self.vy, 0.0)
+        return hand_velocity(self.state)
 
     def body_outline(self) -> np.ndarray:
         """Corners (4, 2) of the operator's body (torso and arms) in the world frame [m]."""
@@ -139,13 +171,17 @@ class SimulatedOperator:
 
     def legs(self) -> np.ndarray:
         """The two legs at the laser height as circles ``[cx, cy, r]``, shape (2, 3) [m]."""
+        return np.array(self.legs_floats()).reshape(2, 3)
+
+    def legs_floats(self) -> tuple[float, float, float, float, float, float]:
+        """:meth:`legs` as six floats ``cx0, cy0, r, cx1, cy1, r`` [m]."""
         m = self.model
         swing = m.gait_amplitude * math.sin(self.phase)
         c, s = math.cos(self.yaw), math.sin(self.yaw)
-        out = np.empty((2, 3))
-        for i, (lx, ly) in enumerate(((swing, m.leg_spacing / 2.0), (-swing, -m.leg_spacing / 2.0))):
-            out[i] = (self.x + c * lx - s * ly, self.y + s * lx + c * ly, m.leg_radius)
-        return out
+        half = m.leg_spacing / 2.0
+        x, y, r = self.x, self.y, m.leg_radius
+        return (x + c * swing - s * half, y + s * swing + c * half, r,
+                x + c * -swing - s * -half, y + s * -swing + c * -half, r)
 
     # -- perception ------------------------------------------------------------------
 
@@ -154,14 +190,18 @@ class SimulatedOperator:
         return self._sees(float(point[0]), float(point[1]))
 
     def _sees(self, px: float, py: float) -> bool:
-        dx, dy = px - self.x, py - self.y
-        b = abs(math.remainder(math.atan2(dy, dx) - self.yaw, 2.0 * math.pi))
+        x, y, yaw = self.state[[0, 1, 7]].tolist()
+        return self._sees_from(x, y, yaw, px, py)
+
+    def _sees_from(self, x: float, y: float, yaw: float, px: float, py: float) -> bool:
+        b = abs(math.remainder(math.atan2(py - y, px - x) - yaw, 2.0 * math.pi))
         return self._hidden_half_angle < b <= self._half_fov
 
     def visible_obstacles(self) -> list[int]:
         """Indices of the obstacles of which the operator can see at least one corner."""
-        sees = self._sees
-        return [i for i, c in enumerate(self._obstacle_xy) if any(sees(x, y) for x, y in c)]
+        x, y, yaw = self.state[[0, 1, 7]].tolist()
+        sees = self._sees_from
+        return [i for i, c in enumerate(self._obstacle_xy) if any(sees(x, y, yaw, px, py) for px, py in c)]
 
     def perceive(self, t: float, region: Region | None, intensity: float) -> None:
         """Record what the belt makes the operator feel at time ``t`` [s]."""
@@ -240,16 +280,17 @@ class SimulatedOperator:
     def _keep_away_from_visible(self) -> float:
         """Sideways speed [m/s] away from a visible obstacle closer than 0.5 m to the body."""
         best = 0.0
-        for i in self.visible_obstacles():
-            c = self._obstacles[i]
-            dy = c[:, 1] - self.y
-            dx = c[:, 0] - self.x
-            near = np.abs(dx) < 0.5
-            if not np.any(near):
+        x, y, yaw = self.state[[0, 1, 7]].tolist()
+        sees = self._sees_from
+        for corners in self._obstacle_xy:
+            # nearness first: it is cheaper than visibility and rules out most obstacles
+            near = [abs(cy - y) for cx, cy in corners if abs(cx - x) < 0.5]
+            if not near or not any(sees(x, y, yaw, px, py) for px, py in corners):
                 continue
-            gap = float(np.min(np.abs(dy[near]))) - self.model.body_width / 2.0
+            gap = min(near) - self.model.body_width / 2.0
             if gap < 0.5:
-                away = _LEFT if float(np.mean(dy)) < 0.0 else _RIGHT
+                dy = [cy - y for _, cy in corners]
+                away = _LEFT if sum(dy) / len(dy) < 0.0 else _RIGHT
                 best = away * self.params.sidestep_speed * (1.0 - max(gap, 0.0) / 0.5)
         return best
 
@@ -321,8 +362,17 @@ class SimulatedOperator:
                 self._event(t, "front is clear: walks on")
         self.cmd_vx, self.cmd_vy = fwd, lat
 
+    def decide_if_due(self, t: float) -> bool:
+        """:meth:`decide` if a decision is due at ``t`` [s] (every ``decision_period``);
+        returns whether it was."""
+        if t >= self._next_decision:
+            self.decide(t)
+            self._next_decision = t + self._decision_period
+            return True
+        return False
+
     def step(self, t: float, dt: float, force_on_robot: Sequence[float]) -> None:
-        """Advance the operator by ``dt`` [s].
+        """Advance the operator by ``dt`` [s]: decide if due, then :func:`walk`.
 
         Args:
             t: current time [s].
@@ -330,27 +380,62 @@ class SimulatedOperator:
             force_on_robot: the force (3,) the box applies on the gripper [N]; the
                 operator feels its opposite.
         """
-        if t >= self._next_decision:
-            self.decide(t)
-            self._next_decision = t + self.model.decision_period
-        # Walking acceleration limit towards the wanted velocity.
-        dvx, dvy = self.cmd_vx - self.vx, self.cmd_vy - self.vy
-        n = math.hypot(dvx, dvy)
-        a = self.model.max_accel * dt
-        if n > a:
-            dvx, dvy = dvx * a / n, dvy * a / n
-        self.vx += dvx
-        self.vy += dvy
-        # Held back by the box if the robot resists harder than the operator pushes.
-        fx, fy = -float(force_on_robot[0]), -float(force_on_robot[1])
-        f = math.hypot(fx, fy)
-        fmax = self.model.max_push_force
-        vx, vy = self.vx, self.vy
-        if f > fmax:
-            k = (f - fmax) / (_HUMAN_DAMPING * f)
-            vx += k * fx
-            vy += k * fy
-            self.vx, self.vy = vx, vy
-        self.x += vx * dt
-        self.y += vy * dt
-        self.phase += 2.0 * math.pi * math.hypot(vx, vy) * dt / self.model.step_length
+        self.decide_if_due(t)
+        walk(self.state, self.walk_params, dt, -float(force_on_robot[0]), -float(force_on_robot[1]))
+
+
+@njit
+def walk(state: np.ndarray, params: np.ndarray, dt: float, fx: float, fy: float) -> None:
+    """The operator's body over one step ``dt`` [s] (``state`` as
+    :attr:`SimulatedOperator.state`, updated in place).
+
+    The pelvis velocity goes towards the wanted one within the walking acceleration
+    limit ``a`` (``|dv| <= a dt``); then, if the force the operator feels through the
+    box, ``(fx, fy)`` [N] (the opposite of the force on the gripper), exceeds
+    ``max_push_force``, the operator yields: ``v += (|f| - f_max) / (D |f|) f`` with
+    ``D`` = 300 N s/m. The pelvis moves by ``v dt`` and the gait phase by
+    ``2 pi |v| dt / step_length``.
+
+    Args:
+        state: ``[x, y, vx, vy, cmd_vx, cmd_vy, phase, yaw]``.
+        params: ``[max_accel [m/s^2], max_push_force [N], step_length [m]]``.
+        dt: the step [s].
+        fx, fy: force felt by the operator, world frame [N].
+    """
+    vx = state[2]
+    vy = state[3]
+    # Walking acceleration limit towards the wanted velocity.
+    dvx = state[4] - vx
+    dvy = state[5] - vy
+    n = hypot2(dvx, dvy)
+    a = params[0] * dt
+    if n > a:
+        dvx, dvy = dvx * a / n, dvy * a / n
+    vx += dvx
+    vy += dvy
+    # Held back by the box if the robot resists harder than the operator pushes.
+    f = hypot2(fx, fy)
+    fmax = params[1]
+    if f > fmax:
+        k = (f - fmax) / (_HUMAN_DAMPING * f)
+        vx += k * fx
+        vy += k * fy
+    state[2] = vx
+    state[3] = vy
+    state[0] += vx * dt
+    state[1] += vy * dt
+    state[6] += _TWO_PI * hypot2(vx, vy) * dt / params[2]
+
+
+@njit
+def hand_point(state: np.ndarray, hand_x: float, hand_z: float) -> tuple[float, float, float]:
+    """The hands (the middle of the box's near side), ``hand_x`` [m] ahead of the pelvis
+    at height ``hand_z`` [m], world frame (``state`` as :attr:`SimulatedOperator.state`)."""
+    x, y, yaw = state[0], state[1], state[7]
+    return (x + math.cos(yaw) * hand_x, y + math.sin(yaw) * hand_x, hand_z)
+
+
+@njit
+def hand_velocity(state: np.ndarray) -> tuple[float, float, float]:
+    """The hands' velocity [m/s]: the pelvis's (they move with it; the MoCap's ``v_h``)."""
+    return (state[2], state[3], 0.0)

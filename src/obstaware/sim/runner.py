@@ -35,6 +35,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from obstaware._jit import njit
 from obstaware.errors import ConfigurationError
 from obstaware.geometry.footprint import PAPER_T_BASE_FOOTPRINT, Footprint
 from obstaware.geometry.frames import Pose2D
@@ -42,9 +43,21 @@ from obstaware.geometry.regions import Region
 from obstaware.perception.scan import LaserMount, Scan
 from obstaware.sim.belt import SimulatedBelt
 from obstaware.sim.lidar import RayScene, SimulatedLidar
-from obstaware.sim.operator import SimulatedOperator
+from obstaware.sim.operator import SimulatedOperator, hand_point, hand_velocity, walk
 from obstaware.sim.scenario import Scenario
-from obstaware.sim.world import BoxCoupling, Contact, RobotBody, StaticWorld, box_outline
+from obstaware.sim.world import (
+    BoxCoupling,
+    Contact,
+    RobotBody,
+    StaticWorld,
+    _non_finite,
+    advance_robot,
+    box_corners,
+    box_force,
+    box_outline,
+    move_gripper,
+    nine_floats,
+)
 from obstaware.warning.alert import Alert
 
 __all__ = [
@@ -105,10 +118,28 @@ LOG_COLUMNS: dict[str, str] = {
                  "contact check [m]",
     "limited": "1 when the robot's velocity limits scaled the command",
 }
-_COL = {name: i for i, name in enumerate(LOG_COLUMNS)}
 #: Contacts are checked every collision_check_period once closer than this [m].
 _CONTACT_SLACK = 0.05
 _REGION_COLUMNS = ("region", "closest_region", "belt_region", "felt_region")
+
+
+@dataclass(slots=True)
+class _ScanPlane:
+    """What the ray-casting kernel reads for one scan plane (see ``Simulation._planes``).
+
+    Attributes:
+        cols: (M + 4, 4) rows ``[ax, ay, ex, ey]``: the static sides, then the box's.
+        one_sided: (M + 4,) the back-face culling mask.
+        m: rows in use (M, or M + 4 when the plane cuts the carried box).
+        box: flat view of the box's four rows.
+        cuts_box: whether the plane is within the box's height.
+    """
+
+    cols: np.ndarray
+    one_sided: np.ndarray
+    m: int
+    box: np.ndarray
+    cuts_box: bool
 
 
 class WarningModuleLike(Protocol):
@@ -270,9 +301,21 @@ class Simulation:
             self._laser_z.append(m.z)
             self._next_scan.append(m.phase)
         self._static_segments = {z: self.static.seen_at(z) for z in set(self._laser_z)}
-        # the static part of each scan plane, with its ray-casting columns computed once
-        self._static_scenes = {z: RayScene(segments=segs, one_sided=one_sided)
-                               for z, (segs, one_sided) in self._static_segments.items()}
+        # Per scan plane, what the ray-casting kernel reads: the static sides' columns
+        # (computed once), then four rows for the carried box's sides, rewritten before
+        # each scan when the plane cuts the box; and the legs as two circles.
+        self._planes: dict[float, _ScanPlane] = {}
+        for z, (segs, one_sided) in self._static_segments.items():
+            cols, one, _ = RayScene(segments=segs, one_sided=one_sided).columns()
+            ms = cols.shape[0]
+            buf = np.zeros((ms + 4, 4))
+            buf[:ms] = cols
+            one_buf = np.ones(ms + 4, dtype=np.bool_)
+            one_buf[:ms] = one
+            cuts_box = self._box_z[0] <= z <= self._box_z[1]
+            self._planes[z] = _ScanPlane(buf, one_buf, ms + 4 if cuts_box else ms, buf[ms:].reshape(-1),
+                                         cuts_box)
+        self._legs = np.empty((2, 3))
         self.carrier.reset(self.robot.q)
         self.t = 0.0
         self.alert: Alert = Alert()
@@ -294,14 +337,27 @@ class Simulation:
 
     def ray_scene(self, z: float) -> RayScene:
         """What a scan plane at height ``z`` hits now: walls, obstacles, the box, the legs."""
-        z0, z1 = self._box_z
-        if not z0 <= z <= z1:
-            return self._static_scenes[z].with_circles(self.operator.legs())
-        segs, one_sided = self._static_segments[z]
-        c = self.box_outline()
-        segs = np.vstack([segs, np.hstack([c, np.roll(c, -1, axis=0)])])
-        one_sided = np.concatenate([one_sided, np.ones(4, dtype=bool)])
-        return RayScene(segments=segs, circles=self.operator.legs(), one_sided=one_sided)
+        self._prepare_scans()
+        plane = self._planes[z]
+        cols = plane.cols[:plane.m]
+        segs = np.hstack([cols[:, :2], cols[:, :2] + cols[:, 2:]])
+        return RayScene(segments=segs, circles=self._legs.copy(), one_sided=plane.one_sided[:plane.m].copy())
+
+    def _prepare_scans(self) -> None:
+        """Write the legs and (in the planes that cut it) the box's sides, as they are
+        now, into the buffers the ray-casting kernel reads."""
+        self._legs.reshape(-1)[:] = self.operator.legs_floats()
+        planes = [p for p in self._planes.values() if p.cuts_box]
+        if not planes:
+            return
+        op = self.operator
+        hx, hy, _ = op.hand_point()
+        gx, gy, _ = self.robot.p_ee
+        x0, y0, x1, y1, x2, y2, x3, y3 = box_corners(hx, hy, gx, gy, self.scenario.carried_box, op.yaw)
+        sides = (x0, y0, x1 - x0, y1 - y0, x1, y1, x2 - x1, y2 - y1,
+                 x2, y2, x3 - x2, y3 - y2, x3, y3, x0 - x3, y0 - y3)
+        for p in planes:
+            p.box[:] = sides
 
     def contact(self) -> Contact:
         """The smallest clearance between the moving parts and the room, now."""
@@ -337,15 +393,22 @@ class Simulation:
         sc = self.scenario
         dt = self.dt
         n_max = math.ceil(sc.run.max_duration / dt) + 1
-        rows: list[tuple[float, ...]] = []   # the log, one tuple per cycle (an array at the end)
-        log_row = rows.append
+        # The log, in two parts turned into columns at the end (see _log_columns): a row
+        # per cycle of what changes every cycle (written by finish_cycle), and one
+        # (cycle, tuple) per change of the columns that change only now and then (alert,
+        # belt, percept, clearance).
+        changes: list[tuple[int, tuple[float, ...]]] = []
+        log_change = changes.append
         check_every = max(1, round(sc.run.collision_check_period / dt))
         next_check = 0
         # fastest any part can approach a static object: the base's limit, or the operator
         max_speed = max(sc.robot.max_base_speed, 2.0 * self.operator.params.walk_speed) + 0.5
         period = sc.lidar.period
         op, robot, belt, module = self.operator, self.robot, self.belt, self.module
+        lidars = [(lidar, self._planes[z], mount, i)
+                  for i, (lidar, z, mount) in enumerate(zip(self.lidars, self._laser_z, self.mounts))]
         n_lasers = len(self.lidars)
+        legs = self._legs
         fresh: list[tuple[Scan, LaserMount] | None] = [None] * n_lasers
         collisions: list[dict[str, Any]] = []
         in_contact = False
@@ -364,38 +427,55 @@ class Simulation:
         x_start = op.x
         bar = _progress_bar(sc.goal.finish_line_x - x_start, sc.name) if progress else None
         shown = 0.0
-        wall0 = time.perf_counter()
         next_scan = self._next_scan
         next_any = min(next_scan)
         alert_row = _alert_row(alert)
         carrier_step = self.carrier.step
-        coupling_force = self.coupling.force
         stop_on_collision = sc.run.stop_on_collision
         contact_clearance = contact.clearance
-        robot_step = robot.step_list
-        op_step, op_perceive = op.step, op.perceive
-        hand_point, hand_velocity = op.hand_point, op.hand_velocity
+        # the state arrays the kernels update in place, and their constants
+        q_arr, qd_arr, r_state, limits = robot.q_now, robot.qdot_now, robot.state, robot.limits
+        op_state, walk_params = op.state, op.walk_params
+        consts = np.array([*self.coupling.params.tolist(), sc.carried_box.hand_x, op.hand_z, dt,
+                           robot.inv_dt])
+        io = np.array([*self.coupling.force(op.hand_point(), op.hand_velocity(), robot.p_ee,
+                                            robot.v_ee, op.yaw), *op.hand_velocity()])
+        log = np.empty((n_max, len(_PER_CYCLE)))   # the per-cycle columns, a row per cycle
+        advance, finish, position = advance_robot, finish_cycle, robot.position
+        op_perceive, decide_if_due = op.perceive, op.decide_if_due
         belt_update, belt_felt = belt.update, belt.felt
+        prepare_scans = self._prepare_scans
         perf_counter = time.perf_counter
-        # region -> code of the last region seen in each column (enum hashing is slow)
-        belt_key: Region | None = None
+        modes = _MODES
+        # the last belt output, percept and mode seen (their codes are looked up only on
+        # a change; enum hashing is slow)
+        unseen = object()
+        belt_key: Any = unseen
+        belt_int = math.nan
         belt_code = 0
-        felt_key: Region | None = None
+        felt_key: Any = unseen
+        felt_int = math.nan
         felt_code = 0
+        mode_key: Any = unseen
+        mode_code = 0
+        changed = True
         k = 0
+        wall0 = perf_counter()
         for k in range(n_max):
             t = k * dt
             # 1. lasers and the warning module (only when a scan is due)
             if t + 1e-9 >= next_any:
-                w0 = time.perf_counter()
+                w0 = perf_counter()
                 base_pose = robot.base_pose
-                for i, lidar in enumerate(self.lidars):
+                prepare_scans()
+                for lidar, plane, mount, i in lidars:
                     if t + 1e-9 >= next_scan[i]:
                         next_scan[i] += period
-                        fresh[i] = (lidar.scan(base_pose, self.ray_scene(self._laser_z[i]), t), self.mounts[i])
+                        fresh[i] = (lidar.scan_columns(base_pose, plane.cols, plane.one_sided, plane.m,
+                                                       legs, 2, t), mount)
                         n_scans += 1
                 next_any = min(next_scan)
-                w1 = time.perf_counter()
+                w1 = perf_counter()
                 if all(f is not None for f in fresh):
                     try:
                         alert = module.update([f for f in fresh if f is not None], base_pose, t)
@@ -410,18 +490,23 @@ class Simulation:
                     n_cycles += 1
                     belt.command(t, alert)
                     alert_row = _alert_row(alert)
-                w2 = time.perf_counter()
+                    changed = True
+                w2 = perf_counter()
                 t_lidar += w1 - w0
                 t_warn += w2 - w1
-            # 2. the belt and the operator
+            # 2. the belt and the operator (who perceives only changes of what they feel)
             belt_region, belt_intensity = belt_update(t)
-            felt_region, felt_intensity = belt_felt()
-            op_perceive(t, felt_region, felt_intensity)
-            v_hand = hand_velocity()
-            p_ee = robot.p_ee
-            force = coupling_force(hand_point(), v_hand, p_ee, robot.v_ee, op.yaw)
-            q_now = robot.q
+            if belt_region is not belt_key or belt_intensity != belt_int:
+                belt_key, belt_int = belt_region, belt_intensity
+                belt_code = REGION_CODES[belt_region]
+                op_perceive(t, *belt_felt())
+                changed = True
+            # the box's force and the hands' velocity (computed at the end of the last cycle)
+            f0, f1, f2, h0, h1, h2 = io.tolist()
+            force = (f0, f1, f2)
+            v_hand = (h0, h1, h2)
             # 3. the Collaborative Carrying Module
+            q_now = q_arr.copy()
             w3 = perf_counter()
             cmd = carrier_step(force, v_hand, q_now, t)
             t_ctrl += perf_counter() - w3
@@ -430,40 +515,46 @@ class Simulation:
                 reason = str(getattr(cmd, "reason", ""))
                 if len(stops) < 5 and reason not in stops:
                     stops.append(reason)
-            # 4. the world moves
-            qd = robot_step(cmd.qdot)
-            op_step(t, dt, force)
-            if op.reached_goal and goal_time is None:
-                goal_time = t
+            # 4. the world moves: the robot, its gripper, the operator (after a decision,
+            # if one is due); the log row; the box's force for the next cycle
+            qdot = nine_floats(cmd.qdot)
+            if advance(q_arr, qd_arr, r_state, limits, qdot) < 0:
+                raise _non_finite(qdot)
+            x, y, z = position(q_arr.tolist())
+            if decide_if_due(t):
+                changed = True
+                if op.reached_goal and goal_time is None:
+                    goal_time = t
+            v_d = getattr(cmd, "v_d", None)
+            finish(q_arr, qd_arr, r_state, op_state, walk_params, consts, io, log, k, x, y, z,
+                   float(getattr(cmd, "alpha", math.nan)), _NAN3 if v_d is None else _three(v_d))
             if k >= next_check:
                 contact = self.contact()
                 # Nothing moves faster than max_speed: no contact is possible before the
                 # gap closes, so far from everything the next check can wait.
                 wait = (contact.clearance - _CONTACT_SLACK) / max_speed
                 next_check = k + max(check_every, min(int(wait / dt), 50 * check_every))
-                contact_clearance = contact.clearance
+                if contact.clearance != contact_clearance:
+                    contact_clearance = contact.clearance
+                    changed = True
                 if contact_clearance < min_contact.clearance:
                     min_contact = contact
                 if contact.collided and not in_contact:
                     collisions.append({"t": round(t, 4), "part": contact.part, "obstacle": contact.obstacle})
                 in_contact = contact.collided
             # 5. log
-            x, y, yaw = robot.base_pose
-            p_ee = robot.p_ee
-            v_d = getattr(cmd, "v_d", None)
-            if belt_region is not belt_key:
-                belt_key, belt_code = belt_region, REGION_CODES[belt_region]
-            if op.felt_region is not felt_key:
-                felt_key = op.felt_region
+            if op.felt_region is not felt_key or op.felt_intensity != felt_int:
+                felt_key, felt_int = op.felt_region, op.felt_intensity
                 felt_code = REGION_CODES[felt_key]
-            log_row((
-                t, x, y, yaw, op.x, op.y, p_ee[0], p_ee[1], p_ee[2], force[0], force[1], force[2],
-                v_hand[0], v_hand[1], getattr(cmd, "alpha", math.nan),
-                math.nan if v_d is None else v_d[0], math.nan if v_d is None else v_d[1], qd[0], qd[1],
-                *alert_row, belt_code, belt_intensity,
-                felt_code, op.felt_intensity, _MODES[op.mode],
-                contact_clearance, robot.limited,
-            ))
+                changed = True
+            if op.mode is not mode_key:
+                mode_key = op.mode
+                mode_code = modes[mode_key]
+                changed = True
+            if changed:
+                log_change((k, (*alert_row, belt_code, belt_int, felt_code, felt_int, mode_code,
+                                contact_clearance)))
+                changed = False
             if bar is not None and t - shown >= 0.25:
                 bar.n = round(min(max(op.x - x_start, 0.0), bar.total), 2)
                 bar.set_postfix_str(f"{t:.1f} s simulated", refresh=True)
@@ -471,13 +562,12 @@ class Simulation:
             if goal_time is not None or (collisions and stop_on_collision):
                 break
         self.t = k * dt
-        wall = time.perf_counter() - wall0
+        wall = perf_counter() - wall0
         n = k + 1
         self.alert, self.force = alert, force
         if bar is not None:
             bar.close()
-        log = np.array(rows, dtype=np.float64).reshape(n, len(LOG_COLUMNS))
-        cols = {name: log[:, i].copy() for name, i in _COL.items()}
+        cols = _log_columns(log[:n], changes, n, dt)
         sim_time = n * dt
         summary = _summarise(self, cols, collisions, min_contact, goal_time, n_scans, n_cycles)
         summary["warning_module_errors"] = n_module_errors
@@ -487,6 +577,7 @@ class Simulation:
         outlines += self.outlines()
         geometry = self.geometry()
         geometry["outlines"] = [o.tolist() for o in outlines]
+        t_world = wall - t_lidar - t_warn - t_ctrl
         timing = {
             "wall_time_s": wall,
             "simulated_s": sim_time,
@@ -495,14 +586,118 @@ class Simulation:
             "warning_cycles": n_cycles,
             "scans": n_scans,
             "stages_s": {"lidar": t_lidar, "warning_module": t_warn, "carrier": t_ctrl,
-                         "world_operator_log": wall - t_lidar - t_warn - t_ctrl},
+                         "world_operator_log": t_world},
             "per_call_ms": {
                 "scan": 1e3 * t_lidar / max(n_scans, 1),
                 "warning_cycle": 1e3 * t_warn / max(n_cycles, 1),
                 "control_step": 1e3 * t_ctrl / n,
             },
+            # wall time per simulated second [ms]: what each part costs at real time
+            "per_simulated_s_ms": {
+                "carrier": 1e3 * t_ctrl / sim_time,
+                "warning_module": 1e3 * t_warn / sim_time,
+                "simulation": 1e3 * (t_lidar + t_world) / sim_time,
+                "simulation_lidar": 1e3 * t_lidar / sim_time,
+                "simulation_world_operator_log": 1e3 * t_world / sim_time,
+            },
         }
         return SimResult(summary=summary, timing=timing, log=cols, geometry=geometry)
+
+
+#: The log columns of the per-cycle tuples, and of the tuples logged on a change.
+_PER_CYCLE = ("base_x", "base_y", "base_yaw", "operator_x", "operator_y", "ee_x", "ee_y", "ee_z",
+              "force_x", "force_y", "force_z", "v_hand_x", "v_hand_y", "alpha", "v_d_x", "v_d_y",
+              "base_vx", "base_vy", "limited")
+_ON_CHANGE = ("region", "intensity", "distance", "closest_distance", "closest_region", "held",
+              "n_obstacles", "belt_region", "belt_intensity", "felt_region", "felt_intensity",
+              "operator_mode", "clearance")
+
+
+@njit
+def finish_cycle(q: np.ndarray, qdot: np.ndarray, robot_state: np.ndarray, op_state: np.ndarray,
+                 walk_params: np.ndarray, consts: np.ndarray, io: np.ndarray, log: np.ndarray,
+                 k: int, x: float, y: float, z: float, alpha: float, v_d: np.ndarray) -> None:
+    """The rest of control cycle ``k`` once the robot has moved (:func:`advance_robot`)
+    and the gripper's new position ``(x, y, z)`` [m] is known.
+
+    The gripper moves (:func:`~obstaware.sim.world.move_gripper`), the operator walks
+    (:func:`~obstaware.sim.operator.walk`) against the force of this cycle, the cycle's
+    row of the per-cycle columns (``_PER_CYCLE``) goes into ``log[k]``, and the box's
+    force on the gripper and the hands' velocity for the next cycle go into ``io``.
+
+    Args:
+        q, qdot, robot_state: ``RobotBody.q_now``, ``qdot_now`` (this cycle's) and
+            ``state``.
+        op_state, walk_params: ``SimulatedOperator.state`` and ``walk_params``.
+        consts: ``[K, D, r0_x, r0_y, r0_z, hand_x, hand_z, dt, 1 / dt]`` (the coupling's
+            :attr:`~obstaware.sim.world.BoxCoupling.params`, the hands, the period).
+        io: ``[F (3) [N], v_hand (3) [m/s]]``: this cycle's in, the next cycle's out.
+        log: (n_max, 19) the per-cycle log.
+        k: the cycle.
+        x, y, z: the gripper's new position [m].
+        alpha: the carrier's adaptive index [-] (NaN: none).
+        v_d: the carrier's desired velocity (3,) [m/s] (NaN: none).
+    """
+    move_gripper(robot_state, x, y, z, consts[8])
+    walk(op_state, walk_params, consts[7], -io[0], -io[1])
+    row = log[k]
+    row[0] = q[0]
+    row[1] = q[1]
+    row[2] = q[2]
+    row[3] = op_state[0]
+    row[4] = op_state[1]
+    for j in range(3):
+        row[5 + j] = robot_state[j]
+        row[8 + j] = io[j]
+    row[11] = io[3]
+    row[12] = io[4]
+    row[13] = alpha
+    row[14] = v_d[0]
+    row[15] = v_d[1]
+    row[16] = qdot[0]
+    row[17] = qdot[1]
+    row[18] = robot_state[6]
+    hx, hy, hz = hand_point(op_state, consts[5], consts[6])
+    vhx, vhy, vhz = hand_velocity(op_state)
+    fx, fy, fz = box_force(consts[0], consts[1], consts[2], consts[3], consts[4], op_state[7],
+                           hx, hy, hz, vhx, vhy, vhz, robot_state[0], robot_state[1],
+                           robot_state[2], robot_state[3], robot_state[4], robot_state[5])
+    io[0] = fx
+    io[1] = fy
+    io[2] = fz
+    io[3] = vhx
+    io[4] = vhy
+    io[5] = vhz
+
+
+_NAN3 = np.full(3, math.nan)
+
+
+def _three(v: Any) -> np.ndarray:
+    """A (3,) float64 array of ``v`` (the carrier's own array as it is)."""
+    if type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (3,):
+        return v
+    return np.ascontiguousarray(np.asarray(v, dtype=np.float64).reshape(3))
+
+
+def _log_columns(per_cycle: np.ndarray, changes: list[tuple[int, tuple[float, ...]]],
+                 n: int, dt: float) -> dict[str, np.ndarray]:
+    """The per-cycle log as columns (:data:`LOG_COLUMNS`, float64, ``n`` rows each).
+
+    Args:
+        per_cycle: (n, 19) the columns of ``_PER_CYCLE``, a row per cycle.
+        changes: ``(cycle, values)`` with the columns of ``_ON_CHANGE``, logged at the
+            first cycle (0) and whenever one of them changed; each holds until the next.
+        n: number of cycles.
+        dt: control period [s] (cycle ``k`` is at ``t = k dt``).
+    """
+    at = np.array([c[0] for c in changes], dtype=np.intp)
+    values = np.array([c[1] for c in changes], dtype=np.float64).reshape(len(changes), len(_ON_CHANGE))
+    held = np.repeat(values, np.diff(np.append(at, n)), axis=0)
+    out = {"t": np.arange(n, dtype=np.float64) * dt}
+    out.update({name: per_cycle[:, i].copy() for i, name in enumerate(_PER_CYCLE)})
+    out.update({name: held[:, i].copy() for i, name in enumerate(_ON_CHANGE)})
+    return {name: out[name] for name in LOG_COLUMNS}
 
 
 def _nan(v: float | None) -> float:

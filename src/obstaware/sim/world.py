@@ -28,24 +28,53 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
+from obstaware._jit import njit
 from obstaware.errors import ConfigurationError
 from obstaware.sim.scenario import CarriedBox, RobotModel, Scenario
 
-__all__ = ["BoxCoupling", "Contact", "RobotBody", "StaticWorld", "box_outline", "rectangle"]
+__all__ = [
+    "BoxCoupling",
+    "Contact",
+    "RobotBody",
+    "StaticWorld",
+    "box_corners",
+    "box_outline",
+    "rectangle",
+    "rectangle_floats",
+]
 
 
-_UNIT_RECT = np.array([(-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)])
+_UNIT_RECT = ((-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5))
+
+
+def rectangle_floats(cx: float, cy: float, yaw: float, length: float,
+                     width: float) -> tuple[float, float, float, float, float, float, float, float]:
+    """:func:`rectangle` as eight floats ``x0, y0, .., x3, y3`` [m] (no array: a dozen
+    float operations cost less than the numpy calls)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    (ax, ay), (bx, by), (ex, ey), (dx, dy) = _UNIT_RECT
+    ax, bx, ex, dx = ax * length, bx * length, ex * length, dx * length
+    ay, by, ey, dy = ay * width, by * width, ey * width, dy * width
+    return (cx + c * ax - s * ay, cy + s * ax + c * ay, cx + c * bx - s * by, cy + s * bx + c * by,
+            cx + c * ex - s * ey, cy + s * ex + c * ey, cx + c * dx - s * dy, cy + s * dx + c * dy)
 
 
 def rectangle(cx: float, cy: float, yaw: float, length: float, width: float) -> np.ndarray:
     """Corners (4, 2), counter-clockwise, of a rectangle centred at (cx, cy), length along ``yaw``."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    lx = _UNIT_RECT[:, 0] * length
-    ly = _UNIT_RECT[:, 1] * width
-    out = np.empty((4, 2))
-    out[:, 0] = cx + c * lx - s * ly
-    out[:, 1] = cy + s * lx + c * ly
-    return out
+    return np.array(rectangle_floats(cx, cy, yaw, length, width)).reshape(4, 2)
+
+
+def box_corners(hx: float, hy: float, gx: float, gy: float, box: CarriedBox,
+                operator_yaw: float) -> tuple[float, float, float, float, float, float, float, float]:
+    """:func:`box_outline` as eight floats ``x0, y0, .., x3, y3`` [m], from the hands
+    ``(hx, hy)`` and the gripper ``(gx, gy)`` in odom [m]."""
+    ux, uy = gx - hx, gy - hy
+    n = math.hypot(ux, uy)
+    yaw = math.atan2(uy, ux) if n > 1e-6 else operator_yaw
+    depth = box.depth
+    cx = hx + 0.5 * depth * math.cos(yaw)
+    cy = hy + 0.5 * depth * math.sin(yaw)
+    return rectangle_floats(cx, cy, yaw, depth, box.width)
 
 
 def box_outline(p_hand: Sequence[float], p_grip: Sequence[float], box: CarriedBox,
@@ -58,12 +87,8 @@ def box_outline(p_hand: Sequence[float], p_grip: Sequence[float], box: CarriedBo
         box: the box's dimensions.
         operator_yaw: used as the box's direction when hands and gripper coincide [rad].
     """
-    ux, uy = float(p_grip[0] - p_hand[0]), float(p_grip[1] - p_hand[1])
-    n = math.hypot(ux, uy)
-    yaw = math.atan2(uy, ux) if n > 1e-6 else operator_yaw
-    cx = float(p_hand[0]) + 0.5 * box.depth * math.cos(yaw)
-    cy = float(p_hand[1]) + 0.5 * box.depth * math.sin(yaw)
-    return rectangle(cx, cy, yaw, box.depth, box.width)
+    return np.array(box_corners(float(p_hand[0]), float(p_hand[1]), float(p_grip[0]),
+                                float(p_grip[1]), box, operator_yaw)).reshape(4, 2)
 
 
 @dataclass(frozen=True)
@@ -150,12 +175,162 @@ class StaticWorld:
         return Contact(float(d[i, j]), names[i], self.names[j])
 
 
+@njit
+def hypot2(x: float, y: float) -> float:
+    """``math.hypot(x, y)`` with CPython's own algorithm, so that compiled code gives the
+    same floats as the plain-Python simulation did (the C library's ``hypot``, which
+    numba would call, differs in the last bit for about 0.5 % of inputs).
+
+    CPython's ``vector_norm``: scale by a power of two near ``max(|x|, |y|)``, sum the
+    exact squares (Dekker products) with compensated summation, take the square root and
+    apply one differential correction. Checked bit for bit against ``math.hypot`` for
+    normal magnitudes (results below 1e-300 may differ in the last bit).
+    """
+    x = abs(x)
+    y = abs(y)
+    mx = max(x, y)
+    if math.isinf(mx):
+        return mx
+    if math.isnan(x) or math.isnan(y):
+        return math.nan
+    if mx == 0.0:
+        return mx
+    _, max_e = math.frexp(mx)
+    if max_e < -1023:  # subnormal: as CPython, through DBL_MIN
+        dbl_min = 2.2250738585072014e-308
+        return dbl_min * hypot2(x / dbl_min, y / dbl_min)
+    scale = math.ldexp(1.0, -max_e)
+    csum = 1.0
+    frac1 = 0.0
+    frac2 = 0.0
+    for v in (x, y):
+        v *= scale
+        hi, lo = _dl_mul(v, v)
+        s = csum + hi
+        frac2 += (csum - s) + hi
+        csum = s
+        frac1 += lo
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+    hi, lo = _dl_mul(-h, h)
+    s = csum + hi
+    frac2 += (csum - s) + hi
+    csum = s
+    frac1 += lo
+    v = csum - 1.0 + (frac1 + frac2)
+    h += v / (2.0 * h)
+    return h / scale
+
+
+@njit
+def _dl_mul(x: float, y: float) -> tuple[float, float]:
+    """``x y`` as an unevaluated sum ``hi + lo`` (Dekker's mul12, Veltkamp splitting)."""
+    t = x * 134217729.0
+    xh = t - (t - x)
+    xl = x - xh
+    t = y * 134217729.0
+    yh = t - (t - y)
+    yl = y - yh
+    p = xh * yh
+    q = xh * yl + xl * yh
+    z = p + q
+    zz = p - z + q + xl * yl
+    return z, zz
+
+
+#: Length of ``RobotBody``'s limits array (see :func:`limit_velocities`).
+LIMIT_SLOTS = 10
+
+
+@njit
+def limit_velocities(v: np.ndarray, last_x: float, last_y: float, limits: np.ndarray,
+                     out: np.ndarray) -> int:
+    """Scale the joint velocities ``v`` as a whole into the robot's limits, into ``out``.
+
+    ``scale = max(1, max_j |v_j| w_j^-1 (yaw and the six arm joints), |v_xy| / v_max)``
+    and ``out = v / scale`` (the commanded direction is kept); then, with an acceleration
+    limit ``a``, the base's change of velocity from the last period's ``(last_x,
+    last_y)`` is clipped to ``a dt``.
+
+    Args:
+        v: commanded ``[vx, vy, wz, qd1..qd6]`` (9,) [m/s, rad/s].
+        last_x, last_y: the base velocity applied in the previous period [m/s].
+        limits: ``[1 / w_yaw, 1 / w_1 .. 1 / w_6 [s/rad], v_max [m/s], a [m/s^2] (inf:
+            none), dt [s]]``.
+        out: (9,) receives the applied velocities (may be ``v``).
+
+    Returns:
+        1 when a limit changed the command, 0 when not, -1 (``out`` untouched) when ``v``
+        is not finite.
+    """
+    for j in range(9):
+        if not math.isfinite(v[j]):
+            return -1
+    ratio = abs(v[2]) * limits[0]
+    for j in range(1, 7):
+        ratio = max(ratio, abs(v[2 + j]) * limits[j])
+    speed = hypot2(v[0], v[1])
+    scale = max(1.0, ratio, speed / limits[7])
+    limited = scale > 1.0
+    for j in range(9):
+        out[j] = v[j] / scale if limited else v[j]
+    a_dt = limits[8] * limits[9]
+    dvx = out[0] - last_x
+    dvy = out[1] - last_y
+    n = hypot2(dvx, dvy)
+    if n > a_dt:
+        f = a_dt / n
+        out[0] = last_x + dvx * f
+        out[1] = last_y + dvy * f
+        limited = True
+    return 1 if limited else 0
+
+
+@njit
+def advance_robot(q: np.ndarray, qdot: np.ndarray, state: np.ndarray, limits: np.ndarray,
+                  v: np.ndarray) -> int:
+    """One control period of the kinematic robot: ``qdot = limit(v)``, ``q += qdot dt``.
+
+    Args:
+        q: ``[x, y, yaw, q1..q6]`` (9,) [m, m, rad, rad..], updated in place.
+        qdot: the velocities applied in the last period (9,), replaced by this period's.
+        state: ``RobotBody``'s ``[p_ee (3), v_ee (3), limited]``; ``state[6]`` receives
+            1.0 when a limit changed the command, else 0.0.
+        limits: see :func:`limit_velocities` (``limits[9]`` is the period dt).
+        v: the commanded velocities (9,).
+
+    Returns:
+        0, or -1 (nothing changed) when ``v`` is not finite.
+    """
+    status = limit_velocities(v, qdot[0], qdot[1], limits, qdot)
+    if status < 0:
+        return -1
+    state[6] = float(status)
+    dt = limits[9]
+    for j in range(9):
+        q[j] = q[j] + qdot[j] * dt
+    return 0
+
+
+@njit
+def move_gripper(state: np.ndarray, x: float, y: float, z: float, inv_dt: float) -> None:
+    """The gripper moved to ``(x, y, z)`` [m] in one period: ``v_ee`` is the finite
+    difference ``(p - p_ee) / dt`` [m/s] and ``p_ee`` becomes ``p`` (``state`` as in
+    :func:`advance_robot`)."""
+    state[3] = (x - state[0]) * inv_dt
+    state[4] = (y - state[1]) * inv_dt
+    state[5] = (z - state[2]) * inv_dt
+    state[0] = x
+    state[1] = y
+    state[2] = z
+
+
 class RobotBody:
     """The Kairos as a kinematic system: integrates the controller's joint velocities.
 
-    The state is kept in plain Python floats (the per-cycle arithmetic on nine numbers
-    costs less that way than with small numpy arrays); :attr:`q` and :attr:`qdot` return
-    arrays.
+    The state lives in three small float64 arrays that the compiled kernels
+    (:func:`advance_robot`, :func:`move_gripper`) update in place, so that a loop can
+    hand them to a kernel without converting anything; :attr:`q` and :attr:`qdot`
+    return copies.
 
     Args:
         model: outline and velocity limits.
@@ -179,25 +354,50 @@ class RobotBody:
         self._fk = fk
         self._position_fn = position
         self.dt = float(dt)
-        self._q: list[float] = q0.tolist()
-        self._qdot: list[float] = [0.0] * 9
-        self._inv_limits = [1.0 / model.max_base_yaw_rate] + [
-            1.0 / math.radians(w) for w in model.max_arm_joint_speed]
-        self._max_speed = float(model.max_base_speed)
-        self._a_max = None if model.max_base_accel is None else float(model.max_base_accel)
-        self.p_ee = self._position(self._q)
-        self.v_ee = (0.0, 0.0, 0.0)
-        self.limited = False
+        self.inv_dt = 1.0 / self.dt
+        #: ``[x, y, yaw, q1..q6]`` now (9,), updated in place
+        self.q_now = q0.copy()
+        #: the velocities applied in the last period (9,), updated in place
+        self.qdot_now = np.zeros(9)
+        #: ``[p_ee (3) [m], v_ee (3) [m/s], limited (1.0 / 0.0)]``, updated in place
+        self.state = np.zeros(7)
+        a_max = math.inf if model.max_base_accel is None else float(model.max_base_accel)
+        #: the limits as :func:`limit_velocities` reads them
+        self.limits = np.array([1.0 / model.max_base_yaw_rate]
+                               + [1.0 / math.radians(w) for w in model.max_arm_joint_speed]
+                               + [float(model.max_base_speed), a_max, self.dt])
+        self.state[:3] = self._position(self.q_now.tolist())
 
     @property
     def q(self) -> np.ndarray:
         """``[x, y, yaw, q1..q6]`` now, shape (9,) (a copy)."""
-        return np.array(self._q)
+        return self.q_now.copy()
 
     @property
     def qdot(self) -> np.ndarray:
         """The joint velocities applied in the last step, shape (9,) (a copy)."""
-        return np.array(self._qdot)
+        return self.qdot_now.copy()
+
+    @property
+    def p_ee(self) -> tuple[float, float, float]:
+        """The gripper's position in odom [m]."""
+        x, y, z = self.state[:3].tolist()
+        return (x, y, z)
+
+    @property
+    def v_ee(self) -> tuple[float, float, float]:
+        """The gripper's velocity over the last period, odom [m/s]."""
+        x, y, z = self.state[3:6].tolist()
+        return (x, y, z)
+
+    @property
+    def limited(self) -> bool:
+        """Whether the velocity limits changed the last command."""
+        return bool(self.state[6])
+
+    def position(self, q: list[float]) -> tuple[float, float, float]:
+        """The gripper position ``fk(q)[:3, 3]`` [m] for ``q`` as nine floats."""
+        return self._position(q)
 
     def _position(self, q: list[float]) -> tuple[float, float, float]:
         if self._position_fn is not None:
@@ -209,8 +409,8 @@ class RobotBody:
     @property
     def base_pose(self) -> tuple[float, float, float]:
         """(x, y, yaw) of the base in odom [m, m, rad]."""
-        q = self._q
-        return (q[0], q[1], q[2])
+        x, y, yaw = self.q_now[:3].tolist()
+        return (x, y, yaw)
 
     def outline(self) -> np.ndarray:
         """Corners (4, 2) of the base outline in odom [m]."""
@@ -219,58 +419,45 @@ class RobotBody:
 
     def limit(self, qdot: Sequence[float] | np.ndarray) -> np.ndarray:
         """Scale ``qdot`` as a whole into the velocity (and acceleration) limits."""
-        return np.array(self._limit(_nine(qdot)))
-
-    def _limit(self, v: list[float]) -> list[float]:
-        i0, i1, i2, i3, i4, i5, i6 = self._inv_limits
-        ratio = max(abs(v[2]) * i0, abs(v[3]) * i1, abs(v[4]) * i2, abs(v[5]) * i3,
-                    abs(v[6]) * i4, abs(v[7]) * i5, abs(v[8]) * i6)
-        speed = math.hypot(v[0], v[1])
-        if not math.isfinite(ratio + speed):
-            raise ConfigurationError(f"the controller commanded non-finite joint velocities {np.array(v)}")
-        scale = max(1.0, ratio, speed / self._max_speed)
-        self.limited = limited = scale > 1.0
-        if limited:
-            v = [a / scale for a in v]
-        a_max = self._a_max
-        if a_max is not None:
-            last = self._qdot
-            dvx, dvy = v[0] - last[0], v[1] - last[1]
-            n = math.hypot(dvx, dvy)
-            if n > a_max * self.dt:
-                v = list(v)
-                f = a_max * self.dt / n
-                v[0] = last[0] + dvx * f
-                v[1] = last[1] + dvy * f
-                self.limited = True
-        return v
+        v = nine_floats(qdot)
+        out = np.empty(9)
+        status = limit_velocities(v, self.qdot_now[0], self.qdot_now[1], self.limits, out)
+        if status < 0:
+            raise _non_finite(v)
+        self.state[6] = float(status)
+        return out
 
     def step(self, qdot: Sequence[float] | np.ndarray) -> np.ndarray:
         """Apply ``qdot`` (after :meth:`limit`) for one control period; returns what was applied."""
         return np.array(self.step_list(qdot))
 
     def step_list(self, qdot: Sequence[float] | np.ndarray) -> list[float]:
-        """:meth:`step`, returning the applied velocities as a list of floats."""
-        qd = self._limit(_nine(qdot))
-        dt = self.dt
-        q = self._q = [a + b * dt for a, b in zip(self._q, qd)]
-        self._qdot = qd
-        x, y, z = self._position(q)
-        ox, oy, oz = self.p_ee
-        inv = 1.0 / dt
-        self.v_ee = ((x - ox) * inv, (y - oy) * inv, (z - oz) * inv)
-        self.p_ee = (x, y, z)
-        return qd
+        """:meth:`step`, returning the applied velocities as a list of floats.
+
+        The new joints are ``q + qdot dt``; the gripper moves to the position of the new
+        ``q`` and its velocity is the finite difference over the period.
+        """
+        v = nine_floats(qdot)
+        if advance_robot(self.q_now, self.qdot_now, self.state, self.limits, v) < 0:
+            raise _non_finite(v)
+        x, y, z = self._position(self.q_now.tolist())
+        move_gripper(self.state, x, y, z, self.inv_dt)
+        return self.qdot_now.tolist()  # type: ignore[no-any-return]
 
 
 _F64 = np.dtype(np.float64)
 
 
-def _nine(qdot: Sequence[float] | np.ndarray) -> list[float]:
-    """Nine joint velocities as Python floats (the carrier's (9,) float64 array: one call)."""
+def nine_floats(qdot: Sequence[float] | np.ndarray) -> np.ndarray:
+    """Nine joint velocities as a float64 array (the carrier's own (9,) float64 array as
+    it is, without a copy)."""
     if type(qdot) is np.ndarray and qdot.dtype is _F64 and qdot.shape == (9,):
-        return qdot.tolist()  # type: ignore[no-any-return]
-    return np.asarray(qdot, dtype=np.float64).reshape(9).tolist()  # type: ignore[no-any-return]
+        return qdot
+    return np.ascontiguousarray(np.asarray(qdot, dtype=np.float64).reshape(9))
+
+
+def _non_finite(v: np.ndarray) -> ConfigurationError:
+    return ConfigurationError(f"the controller commanded non-finite joint velocities {v}")
 
 
 class BoxCoupling:
@@ -302,10 +489,30 @@ class BoxCoupling:
               v_ee: Sequence[float], operator_yaw: float = 0.0) -> tuple[float, float, float]:
         """Force (3,) [N] the box applies on the gripper, world frame."""
         rx, ry, rz = self._r0_operator
-        c, s = math.cos(operator_yaw), math.sin(operator_yaw)
-        k, d = self.k, self.d
-        return (
-            k * (p_hand[0] - p_ee[0] - (c * rx - s * ry)) + d * (v_hand[0] - v_ee[0]),
-            k * (p_hand[1] - p_ee[1] - (s * rx + c * ry)) + d * (v_hand[1] - v_ee[1]),
-            k * (p_hand[2] - p_ee[2] - rz) + d * (v_hand[2] - v_ee[2]),
-        )
+        return box_force(float(self.k), float(self.d), rx, ry, rz, float(operator_yaw),
+                         float(p_hand[0]), float(p_hand[1]), float(p_hand[2]),
+                         float(v_hand[0]), float(v_hand[1]), float(v_hand[2]),
+                         float(p_ee[0]), float(p_ee[1]), float(p_ee[2]),
+                         float(v_ee[0]), float(v_ee[1]), float(v_ee[2]))
+
+    @property
+    def params(self) -> np.ndarray:
+        """``[K, D, r0_x, r0_y, r0_z]`` (r0 in the operator's frame), as the compiled
+        loop reads them."""
+        return np.array([self.k, self.d, *self._r0_operator], dtype=np.float64)
+
+
+@njit
+def box_force(k: float, d: float, rx: float, ry: float, rz: float, yaw: float,
+              hx: float, hy: float, hz: float, vhx: float, vhy: float, vhz: float,
+              ex: float, ey: float, ez: float, vex: float, vey: float,
+              vez: float) -> tuple[float, float, float]:
+    """:meth:`BoxCoupling.force` on floats: ``K (p_h - p_ee - R(yaw) r0) + D (v_h - v_ee)``
+    [N] with the hands ``h``, the gripper ``e`` [m, m/s] and ``r0`` in the operator's
+    frame."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return (
+        k * (hx - ex - (c * rx - s * ry)) + d * (vhx - vex),
+        k * (hy - ey - (s * rx + c * ry)) + d * (vhy - vey),
+        k * (hz - ez - rz) + d * (vhz - vez),
+    )
