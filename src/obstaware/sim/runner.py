@@ -183,7 +183,7 @@ class SimResult:
 
 def _default_carrier(scenario: Scenario) -> tuple[
         CarrierLike, Callable[[np.ndarray], np.ndarray], np.ndarray,
-        Callable[[list[float]], Sequence[float]] | None]:
+        Callable[[Any], Sequence[float]] | None]:
     """The real Collaborative Carrying Module, its kinematics, its default arm posture and
     a fast gripper position ``q -> (x, y, z)`` (see :func:`_fast_position`)."""
     from obstaware.control.carrier import CollaborativeCarrier
@@ -199,20 +199,29 @@ def _default_carrier(scenario: Scenario) -> tuple[
     return carrier, kin.fk, q_def, _fast_position(kin, q_def)
 
 
-def _fast_position(kin: Any, q_arm: np.ndarray) -> Callable[[list[float]], Sequence[float]] | None:
-    """The gripper position from the kinematics' compiled chain, without ``fk``'s input
-    checks and 4 x 4 matrix (a quarter of its cost; the simulated q is always 9 finite
-    floats). The chain's first three outputs are ``fk(q)[:3, 3]``, the same floats;
-    checked here on a sample posture. None (use ``fk``) if the chain is not available."""
-    chain = getattr(kin, "_fk_code", None)
-    if chain is None:
+def _fast_position(kin: Any, q_arm: np.ndarray) -> Callable[[Any], Sequence[float]] | None:
+    """The gripper position ``q -> (x, y, z)`` from the control module's compiled chain,
+    without ``fk``'s input checks and 4 x 4 matrix (the simulated q is always nine finite
+    floats, passed as the robot's float64 array). Checked here against ``fk(q)[:3, 3]`` on a
+    sample posture; None (use ``fk``) if the chain is not available or disagrees."""
+    links = getattr(kin, "_kernel_links", None)
+    frames = getattr(kin, "_kernel_frames", None)
+    if links is None or frames is None:
         return None
-    q = [0.3, -0.2, 0.7, *np.asarray(q_arm, dtype=np.float64).tolist()]
+    from obstaware.control.kernels import fk_jacobian
+
+    pose, J = np.empty(12), np.empty((6, int(kin.n)))
+
+    def position(q: Any) -> Sequence[float]:
+        fk_jacobian(links, frames, q, pose, J)
+        return pose[:3].tolist()  # type: ignore[no-any-return]
+
+    q = np.array([0.3, -0.2, 0.7, *np.asarray(q_arm, dtype=np.float64).tolist()])
     try:
-        same = list(chain(q)[:3]) == np.asarray(kin.fk(np.array(q)))[:3, 3].tolist()
+        same = np.allclose(position(q), np.asarray(kin.fk(q))[:3, 3], rtol=0.0, atol=1e-12)
     except Exception:  # noqa: BLE001 - any mismatch in the private API: use fk
         same = False
-    return chain if same else None
+    return position if same else None
 
 
 def _default_module(scenario: Scenario) -> WarningModuleLike:
@@ -441,7 +450,8 @@ class Simulation:
         io = np.array([*self.coupling.force(op.hand_point(), op.hand_velocity(), robot.p_ee,
                                             robot.v_ee, op.yaw), *op.hand_velocity()])
         log = np.empty((n_max, len(_PER_CYCLE)))   # the per-cycle columns, a row per cycle
-        advance, finish, position = advance_robot, finish_cycle, robot.position
+        advance, finish = advance_robot, finish_cycle
+        position = robot._position_fn or robot.position  # the compiled chain if there is one
         op_perceive, decide_if_due = op.perceive, op.decide_if_due
         belt_update, belt_felt = belt.update, belt.felt
         prepare_scans = self._prepare_scans
@@ -520,7 +530,7 @@ class Simulation:
             qdot = nine_floats(cmd.qdot)
             if advance(q_arr, qd_arr, r_state, limits, qdot) < 0:
                 raise _non_finite(qdot)
-            x, y, z = position(q_arr.tolist())
+            x, y, z = position(q_arr)
             if decide_if_due(t):
                 changed = True
                 if op.reached_goal and goal_time is None:

@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import shapely
@@ -346,7 +347,7 @@ class RobotBody:
 
     def __init__(self, model: RobotModel, fk: Callable[[np.ndarray], np.ndarray],
                  q0: np.ndarray, dt: float,
-                 position: Callable[[list[float]], Sequence[float]] | None = None) -> None:
+                 position: Callable[[Any], Sequence[float]] | None = None) -> None:
         q0 = np.asarray(q0, dtype=np.float64).reshape(-1)
         if q0.shape != (9,) or not np.all(np.isfinite(q0)):
             raise ConfigurationError(f"robot q0 must be 9 finite numbers [x, y, yaw, q1..q6], got {q0}")
@@ -366,7 +367,7 @@ class RobotBody:
         self.limits = np.array([1.0 / model.max_base_yaw_rate]
                                + [1.0 / math.radians(w) for w in model.max_arm_joint_speed]
                                + [float(model.max_base_speed), a_max, self.dt])
-        self.state[:3] = self._position(self.q_now.tolist())
+        self.state[:3] = self._position(self.q_now)
 
     @property
     def q(self) -> np.ndarray:
@@ -395,11 +396,12 @@ class RobotBody:
         """Whether the velocity limits changed the last command."""
         return bool(self.state[6])
 
-    def position(self, q: list[float]) -> tuple[float, float, float]:
-        """The gripper position ``fk(q)[:3, 3]`` [m] for ``q`` as nine floats."""
+    def position(self, q: Any) -> tuple[float, float, float]:
+        """The gripper position ``fk(q)[:3, 3]`` [m] for ``q``: nine floats (a float64 array
+        for the compiled chain)."""
         return self._position(q)
 
-    def _position(self, q: list[float]) -> tuple[float, float, float]:
+    def _position(self, q: Any) -> tuple[float, float, float]:
         if self._position_fn is not None:
             x, y, z = self._position_fn(q)[:3]
             return (x, y, z)
@@ -440,7 +442,7 @@ class RobotBody:
         v = nine_floats(qdot)
         if advance_robot(self.q_now, self.qdot_now, self.state, self.limits, v) < 0:
             raise _non_finite(v)
-        x, y, z = self._position(self.q_now.tolist())
+        x, y, z = self._position(self.q_now)
         move_gripper(self.state, x, y, z, self.inv_dt)
         return self.qdot_now.tolist()  # type: ignore[no-any-return]
 
