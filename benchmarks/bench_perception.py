@@ -22,7 +22,10 @@ Usage::
     python benchmarks/bench_perception.py                  # 2000 cycles
     python benchmarks/bench_perception.py --memory 100000  # flat-memory run
 
-Everything runs on one core (the process is pinned and BLAS/OpenMP threads are 1).
+Everything runs on one core (the process is pinned and BLAS/OpenMP threads are 1). The
+pipeline's kernels are compiled by numba on first use (about 12 s on the development VM
+the first time, then loaded from numba's cache on disk in well under a second); the
+warm-up cycles are not timed.
 """
 
 from __future__ import annotations

@@ -15,19 +15,20 @@ metric, which the tests check label for label):
 
 :class:`GridDBSCAN` works on occupied cells of a grid given in row-major order (the
 order of ``numpy.flatnonzero``), where it matches scikit-learn run on the cell centres
-in that order. It never computes pairwise distances: on a lattice the cells within
-``eps`` of a cell form, in each row ``dy``, one contiguous run ``|dx| <= w(dy)``, so
+in that order. It never computes pairwise distances; one compiled kernel, ``O(M r)``
+for M occupied cells and r = floor(eps / resolution), does it all:
 
-* neighbour counts are differences of a row-wise prefix sum (a convolution with the
-  eps-disk evaluated only at occupied cells), ``O((2r + 1) M)`` for M occupied cells
-  and r = floor(eps / resolution);
-* the core cells of one run are a contiguous slice of the sorted core list, so a core
-  cell is linked to every core cell of the run by one edge to the first of them plus
-  links between consecutive members of the slice (all of them are neighbours of the
-  same core cell, hence in one component); components come from
-  ``scipy.sparse.csgraph.connected_components``;
-* a border cell takes the minimum cluster number over its runs, a range-minimum query
-  on a small sparse table.
+* a cell is core when at least ``min_samples - 1`` of the K lattice offsets within eps
+  around it hold occupied cells (looked up in a padded index image; only for
+  ``min_samples > 1``);
+* on a lattice the cells within eps in row ``dy`` form one run ``|dx| <= w(dy)``, and the
+  cells come in row-major order, so the core neighbours of a core cell in each row below
+  are found by one window per row swept along with the cell, and in its own row the
+  previous core cell suffices (consecutive core cells within eps chain the rest);
+* core cells are joined by a union-find that always hangs the larger root under the
+  smaller, so each tree's root is its first core cell, and numbering the roots in input
+  order numbers the clusters as scikit-learn does;
+* a border cell takes the minimum cluster number over its core neighbours.
 
 Distances equal to ``eps`` count as neighbours; lattice distances are compared as
 integers against ``(eps / resolution)**2`` with a 1e-9 relative tolerance, so
@@ -42,6 +43,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial import cKDTree
 
+from obstaware._jit import njit
 from obstaware.errors import ConfigurationError, DataError
 
 __all__ = ["dbscan", "GridDBSCAN"]
@@ -154,9 +156,10 @@ class GridDBSCAN:
         eps_cells: neighbourhood radius in cells (``eps / resolution``), inclusive.
         min_samples: neighbourhood size (the cell itself included) of a core cell.
 
-    One padded index image is allocated once and restored after every call, so a
-    call costs O(M K) for M occupied cells and K lattice offsets within eps, not
-    O(grid cells), and allocates nothing grid-sized.
+    The padded index image and the kernel's scratch are allocated once (the image is
+    restored after every call), so a call costs O(M r) for M occupied cells (O(M K) with
+    ``min_samples > 1``, K lattice offsets within eps), not O(grid cells), and allocates
+    nothing grid-sized.
     """
 
     def __init__(self, shape: tuple[int, int], eps_cells: float, min_samples: int) -> None:
@@ -177,9 +180,13 @@ class GridDBSCAN:
                 if 0 < dy * dy + dx * dx <= self.r2]
         flat_offs = np.array([dy * self._wp + dx for dy, dx in offs], dtype=np.int64)
         self._offsets = flat_offs  # every neighbour offset (self excluded)
-        # Same-row neighbours are linked through runs; other rows: only those above
-        # (dy > 0) are needed since the neighbour relation is symmetric.
-        self._up = np.array([dy * self._wp + dx for dy, dx in offs if dy > 0], dtype=np.int64)
+        # Cells within eps in the row dy away: |dx| <= widths[dy].
+        self._widths = np.array([math.isqrt(self.r2 - dy * dy) for dy in range(r + 1)], dtype=np.int64)
+        self._parent = np.empty(rows * cols, dtype=np.int64)
+        self._rows_of = np.empty(rows * cols, dtype=np.int64)
+        self._cols_of = np.empty(rows * cols, dtype=np.int64)
+        self._core = np.empty(rows * cols, dtype=bool)
+        self._ptr = np.empty(r + 1, dtype=np.int64)
         grid_rows, grid_cols = np.divmod(np.arange(rows * cols, dtype=np.int64), cols)
         self._padded_of = (grid_rows + r) * self._wp + (grid_cols + r)
 
@@ -206,42 +213,117 @@ class GridDBSCAN:
 
     def _fit(self, flat: np.ndarray) -> np.ndarray:
         """:meth:`fit` without the input checks (``flat`` non-empty, increasing, int64)."""
-        m = flat.size
-        r, img = self._pad, self._img
-        padded = self._padded_of[flat]
-        try:
-            if self.min_samples == 1:
-                core = None
-                pc, nc = padded, m
-            else:
-                img[padded] = 0
-                counts = 1 + (img[padded[:, None] + self._offsets] == 0).sum(axis=1)
-                core_mask = counts >= self.min_samples
-                if not np.count_nonzero(core_mask):
-                    return np.full(m, -1, dtype=np.int64)
-                core = core_mask
-                pc = padded[core]
-                nc = pc.size
-                img[padded] = -2  # occupied, not core
-            img[pc] = np.arange(nc)  # core cells hold their rank in the core list
-            # Runs of core cells in one row with gaps <= r are neighbours: one segment.
-            # (Padding makes cells of different rows more than r apart.)
-            seg = np.zeros(nc, dtype=np.int64)
-            np.cumsum(pc[1:] - pc[:-1] > r, out=seg[1:])
-            # Neighbours in the rows above join segments.
-            nb = img[pc[:, None] + self._up].ravel()
-            hit = np.flatnonzero(nb >= 0)
-            comp = _components(int(seg[-1]) + 1, seg[hit // self._up.size], seg[nb[hit]])[seg]
-            if core is None:
-                return comp
-            labels = np.full(m, -1, dtype=np.int64)
-            labels[core] = comp
-            pb = padded[~core]
-            nbb = img[pb[:, None] + self._offsets]  # core rank >= 0, else -1 or -2
-            is_core_nb = nbb >= 0
-            big = np.iinfo(np.int64).max
-            best = np.where(is_core_nb, comp[np.where(is_core_nb, nbb, 0)], big).min(axis=1)
-            labels[~core] = np.where(best == big, -1, best)
-            return labels
-        finally:
-            img[padded] = -1
+        labels = np.empty(flat.size, dtype=np.int64)
+        _grid_dbscan(flat, self._padded_of, self._img, self._offsets, self.shape[1], self._widths,
+                     self.min_samples, self._parent, self._core, self._rows_of, self._cols_of, self._ptr,
+                     labels)
+        return labels
+
+
+@njit
+def _grid_dbscan(flat, padded_of, img, offsets, cols, widths, min_samples, parent, core, rows_of,
+                 cols_of, ptr, labels):  # pragma: no cover - compiled
+    """Labels of the cells ``flat`` (M,) (row-major indices in a grid of ``cols``
+    columns, increasing) into ``labels`` (M,); returns the number of clusters.
+
+    ``widths`` (r + 1,): the cells within eps in the row ``dy`` below or above lie at
+    ``|dx| <= widths[dy]``. ``img`` is the padded index image, all -1 on entry and on
+    exit, and ``offsets`` the flat offsets of every neighbour in it (both used only for
+    ``min_samples > 1``). ``parent``, ``rows_of``, ``cols_of`` (int64), ``core`` (bool)
+    are scratch of at least M entries, ``ptr`` (int64) of r + 1.
+    """
+    m = flat.shape[0]
+    r = widths.shape[0] - 1
+    inv = 1.0 / cols
+    for i in range(m):
+        e = flat[i]
+        row = int((e + 0.5) * inv)  # e // cols (exact: the error is far below 0.5 / cols)
+        rows_of[i] = row
+        cols_of[i] = e - row * cols
+    if min_samples <= 1:
+        for i in range(m):
+            core[i] = True
+    else:
+        for i in range(m):
+            img[padded_of[flat[i]]] = i
+        for i in range(m):
+            p = padded_of[flat[i]]
+            count = 1
+            for o in offsets:
+                if img[p + o] >= 0:
+                    count += 1
+            core[i] = count >= min_samples
+    # Union-find over core cells; the root of a tree is its lowest cell (the larger root
+    # always hangs under the smaller), so clusters numbered at their roots come out in
+    # the order of their first core cell, as scikit-learn numbers them. The neighbours
+    # of a cell in the rows below come from one window per row, swept along with the
+    # cell (rows and columns only increase), so empty cells cost nothing.
+    for i in range(m):
+        parent[i] = i
+    for dy in range(r + 1):
+        ptr[dy] = 0
+    prev = -1  # the previous core cell
+    for i in range(m):
+        if not core[i]:
+            continue
+        y = rows_of[i]
+        x = cols_of[i]
+        a = i  # the root of i's tree (every neighbour j visited comes after i: j > i)
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        # same row: the previous core cell, if within eps (a chain links every pair)
+        if prev >= 0 and rows_of[prev] == y and x - cols_of[prev] <= widths[0]:
+            b = prev
+            while parent[b] != b:
+                parent[b] = parent[parent[b]]
+                b = parent[b]
+            if a < b:
+                parent[b] = a
+            elif b < a:
+                parent[a] = b
+                a = b
+        prev = i
+        for dy in range(1, r + 1):
+            lo_col = x - widths[dy]
+            hi_col = x + widths[dy]
+            t = ptr[dy]
+            while t < m and (rows_of[t] < y + dy or (rows_of[t] == y + dy and cols_of[t] < lo_col)):
+                t += 1
+            ptr[dy] = t
+            while t < m and rows_of[t] == y + dy and cols_of[t] <= hi_col:
+                if core[t]:
+                    b = t
+                    while parent[b] != b:
+                        parent[b] = parent[parent[b]]  # path halving
+                        b = parent[b]
+                    if a < b:
+                        parent[b] = a
+                    elif b < a:
+                        parent[a] = b
+                        a = b
+                t += 1
+    n_clusters = 0
+    for i in range(m):  # parent[i] <= i, so its label is known by now
+        if not core[i]:
+            labels[i] = -1
+        elif parent[i] == i:
+            labels[i] = n_clusters
+            n_clusters += 1
+        else:
+            labels[i] = labels[parent[i]]
+    if min_samples > 1:
+        # A border cell joins the lowest-numbered cluster among its core neighbours.
+        for i in range(m):
+            if core[i]:
+                continue
+            p = padded_of[flat[i]]
+            best = -1
+            for o in offsets:
+                j = img[p + o]
+                if j >= 0 and core[j] and (best < 0 or labels[j] < best):
+                    best = labels[j]
+            labels[i] = best
+        for i in range(m):
+            img[padded_of[flat[i]]] = -1
+    return n_clusters

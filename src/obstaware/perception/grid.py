@@ -49,9 +49,11 @@ import numpy.typing as npt
 import shapely
 from shapely.geometry import Polygon
 
+from obstaware._jit import njit
 from obstaware.errors import ConfigurationError, DataError
 from obstaware.geometry.footprint import check_polygon
 from obstaware.geometry.frames import Pose2D
+from obstaware.perception._numeric import CABS_MODE, CMUL_FUSED, cabs, cmul
 from obstaware.perception.config import PerceptionConfig
 from obstaware.perception.scan import LaserMount, Scan
 
@@ -62,8 +64,8 @@ __all__ = ["RollingGrid", "check_scans"]
 BACKWARD_RESET = 1.0
 
 _TWO_PI = 2.0 * math.pi
-_EMPTY = np.empty(0, dtype=np.int64)
-_EMPTY.setflags(write=False)
+_NO_RANGES = np.empty(0)
+_NO_RASTER = np.zeros(1, dtype=bool)
 
 
 def _pose_tuple(base_pose: Any) -> tuple[float, float, float]:
@@ -71,7 +73,8 @@ def _pose_tuple(base_pose: Any) -> tuple[float, float, float]:
     if isinstance(base_pose, Pose2D):
         return (base_pose.x, base_pose.y, base_pose.yaw)
     try:
-        x, y, yaw = (float(v) for v in base_pose)
+        x, y, yaw = base_pose
+        x, y, yaw = float(x), float(y), float(yaw)
     except (TypeError, ValueError):
         p = Pose2D.from_any(base_pose, "base_pose")  # raises the standard message
         return (p.x, p.y, p.yaw)
@@ -203,8 +206,6 @@ class RollingGrid:
         self._res = float(cfg.resolution)
         self._hits = np.zeros((n, n), dtype=np.uint8)
         self._last = np.full((n, n), -np.inf, dtype=np.float64)
-        self._hits_back = np.zeros_like(self._hits)
-        self._last_back = np.full_like(self._last, -np.inf)
         self._raster: _FootprintRaster | None = None
         self.footprint_base: Polygon | None = None
         self.footprint_grown: Polygon | None = None
@@ -223,10 +224,27 @@ class RollingGrid:
         self._occupied_flat = np.empty(0, dtype=np.int64)
         self._hit_now = np.zeros(n * n + 1, dtype=bool)  # + a spare slot for off-grid hits
         # Cell centres in grid-local metres (origin at the corner of cell (0, 0)).
-        centres = (np.arange(n) + 0.5) * self._res
-        self._cx = np.tile(centres, n)
-        self._cy = np.repeat(centres, n)
-        self._cz = self._cx + 1j * self._cy
+        self._centres = (np.arange(n) + 0.5) * self._res
+        # Scratch of the kernels: two evidence buffers (the current cells holding hits and
+        # the next), obstacle cells, cells hit now, candidates, values of rolled cells.
+        # (rows _W_*; one array, as each kernel argument costs a few hundred ns to pass).
+        self._work = np.empty((6, n * n), dtype=np.int64)
+        self._ev_row = _W_EV_A  # the row holding the cells with hits
+        # The kernel's constants (entries _C_*), then the cell centres along a row or
+        # column, grid-local [m].
+        self._consts = np.zeros(_C_CENTRES + n)
+        self._consts[_C_CENTRES:] = self._centres
+        c = self._consts
+        c[_C_N], c[_C_MIN_HITS], c[_C_HIT_WINDOW], c[_C_DECAY] = n, cfg.min_hits, cfg.hit_window, cfg.decay_time
+        c[_C_MARGIN], c[_C_RAYTRACE] = cfg.clearing_margin, cfg.raytrace_range
+        c[_C_FUSED], c[_C_CABS] = CMUL_FUSED, CABS_MODE
+        c[_C_RADIUS] = -1.0
+        if self._raster is not None:
+            r = self._raster
+            c[_C_RADIUS] = self._fp_circle[2]
+            c[_C_RX0], c[_C_RY0], c[_C_RINV], c[_C_RNX], c[_C_RNY] = r.x0, r.y0, 1.0 / r.step, r.nx, r.ny
+        self._roll_hits = np.empty(n * n, dtype=np.uint8)
+        self._roll_last = np.empty(n * n, dtype=np.float64)
         self._geo_cache: dict[tuple[Any, ...], _ScanGeometry] = {}
         self._evidence: np.ndarray | None = None  # cells with hits after the last update
         self._fp_pose: tuple[float, float, float] | None = None
@@ -328,9 +346,9 @@ class RollingGrid:
         """Roll the window to the base, then mark, clear and decay cells.
 
         Args:
-            scans: ``(Scan, LaserMount)`` pairs of this cycle (any number, also none).
-            base_pose: ``T_odom_base``, a Pose2D or (x [m], y [m], yaw [rad]).
-            stamp: time of this cycle [s]; used for every scan of the cycle.
+            scans: ``(Scan, LaserMount)`` pairs, the lasers' scans of this cycle.
+            base_pose: ``T_odom_base`` as a Pose2D or (x [m], y [m], yaw [rad]).
+            stamp: time of the update [s].
 
         Raises:
             DataError: a scan pair or the stamp is malformed.
@@ -351,157 +369,58 @@ class RollingGrid:
                 # unsynchronised scanners stamp a little out of order (0.4 ms in the shared
                 # front/rear bag): keep the grid and treat the scan as "now"
                 t = self._stamp
-        cfg = self.config
-        n, res = self._n, self._res
+        res = self._res
+        if self._evidence is None:  # first update or after reset(): find the cells with hits
+            ev = np.flatnonzero(self._hits.reshape(-1) != 0)
+            self._work[self._ev_row, :ev.size] = ev
+            self._evidence = self._work[self._ev_row, :ev.size]
         rolled = self._roll(x, y)
         self._stamp = t
         self._pose = (x, y, yaw)
-        hits, last, hit_now = self._hits.reshape(-1), self._last.reshape(-1), self._hit_now
         ix, iy = self.origin_index
         # T_odom_base with translation in grid-local metres (origin: corner of cell (0, 0)).
         c, s = math.cos(yaw), math.sin(yaw)
         tx, ty = x - ix * res, y - iy * res
-        geo = self._geometry(pairs) if pairs else None
-        # Cells holding hits before this update (kept from the last one; _roll shifts them).
-        ev = self._evidence if self._evidence is not None else np.flatnonzero(hits != 0)
-
-        # 1. cells hit in this update, deduplicated through the hit_now mask.
-        cells = _EMPTY
-        r_all = None
-        if geo is not None:
+        if pairs:
+            geo = self._geometry(pairs)
             r_all = pairs[0][0].ranges if len(pairs) == 1 else np.concatenate(
                 [p[0].ranges for p in pairs], out=geo.r_buf)
-            ok = (r_all >= geo.mark_lo) & (r_all <= geo.mark_hi)  # NaN and inf fail both
-            for lo, hi in zip(geo.fp_lo, geo.fp_hi):  # hits inside the grown footprint
-                ok &= (r_all < lo) | (r_all > hi)
-            # Hit points in grid-local cells, shifted by n so truncation is floor, unless
-            # every markable hit lies at least a cell inside the window (the base is in
-            # its centre cell; the default configuration): then coordinates are already
-            # positive and no bounds test is needed. Invalid beams give garbage here;
-            # ``ok`` drops them.
-            shift = 0 if geo.marks_inside(n, res) else n
-            with np.errstate(invalid="ignore", over="ignore"):
-                z = r_all * geo.unit_base
-                z += geo.offset_base
-                z *= complex(c, s) / res
-                z += complex(tx / res + shift, ty / res + shift)
-                col = z.real.astype(np.int64)
-                row = z.imag.astype(np.int64)
-            if shift:
-                col -= n
-                row -= n
-                inside = ok & (col.view(np.uint64) < n) & (row.view(np.uint64) < n)  # negatives wrap
-            else:
-                inside = ok
-            row *= n
-            row += col
-            hit_now[np.where(inside, row, n * n)] = True  # n * n: a spare slot
-            hit_now[n * n] = False
-            cells = np.flatnonzero(hit_now)
-
-        # 2. clearing and decay of cells that hold hits and were not hit now.
-        cand = ev[~hit_now[ev]] if cells.size else ev
-        wiped_fp = None
-        if self._raster is not None and cand.size and (rolled or self._fp_pose != (x, y, yaw)):
-            # Cells the footprint has moved onto lose their hits (evidence can be
-            # under it only if the base moved since the last update).
-            in_fp = self._in_footprint(cand, c, s, tx, ty)
-            if np.count_nonzero(in_fp):
-                hits[cand[in_fp]] = 0  # (wiped cells left in cand are harmless)
-                last[cand[in_fp]] = -np.inf
-                wiped_fp = in_fp
-        self._fp_pose = (x, y, yaw)
-        kept = cand
-        if cand.size:
-            wipe = (t - last[cand]) > cfg.decay_time
-            if r_all is not None and geo is not None:
-                wipe |= self._seen_through(geo, r_all, cand, c, s, tx, ty, yaw)
-            gone = cand[wipe]
-            hits[gone] = 0
-            last[gone] = -np.inf
-            if wiped_fp is not None:
-                wipe |= wiped_fp
-            kept = cand[~wipe]
-
-        # 3. marking.
-        if cells.size:
-            hit_now[cells] = False
-            fresh = (t - last[cells]) <= cfg.hit_window
-            hits[cells] = np.where(fresh, np.minimum(hits[cells] + 1, cfg.min_hits), 1)
-            last[cells] = t
-        # Cells holding hits now: the surviving candidates and the cells hit now
-        # (disjoint sets of increasing indices), merged in order.
-        if not cells.size:
-            ev = kept
-        elif not kept.size:
-            ev = cells
+            shift = geo.shift
+            k = complex(c, s) / res
+            b = complex(tx / res + shift, ty / res + shift)
         else:
-            ev = np.concatenate((kept, cells))
-            ev.sort()
-        self._evidence = ev
-        self._occupied_flat = ev[hits[ev] >= cfg.min_hits]
+            geo, r_all, shift, k, b = _NO_SCANS, _NO_RANGES, 0, 0j, 0j
+        raster = self._raster
+        if raster is not None:
+            check_fp = rolled or self._fp_pose != (x, y, yaw)
+            fx, fy, _ = self._fp_circle
+            fz = complex(tx + c * fx - s * fy, ty + s * fx + c * fy)  # circle centre, grid-local
+            raster_flat = raster.flat
+        else:
+            check_fp, fz, raster_flat = False, 0j, _NO_RASTER
+        self._fp_pose = (x, y, yaw)
+        row = self._ev_row
+        n_ev, n_occ = _grid_step(
+            self._hits.reshape(-1), self._last.reshape(-1), self._hit_now, self._work, row,
+            self._evidence.shape[0], self._consts, r_all, geo.beams, geo.fp, geo.lasers, raster_flat, t,
+            k.real, k.imag, b.real, b.imag, shift, yaw, tx, ty, check_fp, fz.real, fz.imag, c, s)
+        self._ev_row = row = _W_EV_A + _W_EV_B - row
+        self._evidence = self._work[row, :n_ev]
+        self._occupied_flat = self._work[_W_OCC, :n_occ].copy()
         self._T_odom_base = None  # built on demand
 
-    def _in_footprint(self, flat: np.ndarray, c: float, s: float, tx: float, ty: float) -> np.ndarray:
-        """Which cells (row-major indices) have their centre in the footprint."""
-        assert self._raster is not None
-        # Cheap first: most cells are outside the footprint's circumscribed circle.
-        fx, fy, radius = self._fp_circle
-        near = np.abs(self._cz[flat] - complex(tx + c * fx - s * fy, ty + s * fx + c * fy)) <= radius
-        if not np.count_nonzero(near):
-            return near
-        px = self._cx[flat] - tx
-        py = self._cy[flat] - ty
-        # base frame: R^T (p - t)
-        return near & self._raster.contains_xy(c * px + s * py, c * py - s * px)
-
-    def _seen_through(self, geo: _ScanGeometry, r_all: np.ndarray, cand: np.ndarray, c: float, s: float,
-                      tx: float, ty: float, yaw: float) -> np.ndarray:
-        """Which candidate cells some laser sees through (nearest-bearing beam rule)."""
-        cfg = self.config
-        # Laser origins (grid-local, complex) and the bearing of each beam 0's lower edge.
-        lz = complex(tx, ty) + complex(c, s) * geo.mount_z
-        edge0 = (yaw + geo.bearing0) * geo.sweep - geo.half_step
-        dz = self._cz[cand][:, None] - lz  # (C, L)
-        # Beam index: floor((bearing - lower edge of beam 0) / step), in [0, 2 pi / step);
-        # indices past the last beam (outside the field of view) map to a NaN range.
-        bearing = np.arctan2(dz.imag, dz.real)
-        if not geo.all_ccw:
-            bearing *= geo.sweep
-        bearing -= edge0
-        k = (np.mod(bearing, _TWO_PI, out=bearing) * geo.inv_step).astype(np.int64)
-        k += geo.start_ext
-        r_ext = geo.r_ext
-        for a, b, e in geo.ext_slices:
-            r_ext[a:b] = r_all[e:e + b - a]
-        r = geo.r_ext[k]
-        if geo.simple_reach:
-            # min(r - margin, raytrace_range) is already right for a hit, NaN (clears
-            # nothing), below range_min, negative or -inf (reach <= 0: nothing) and +inf
-            # (raytrace_range <= range_max); only finite readings above range_max
-            # (ignored, must clear nothing) need a fix.
-            reach = np.minimum(r - cfg.clearing_margin, cfg.raytrace_range)
-            over = r > geo.range_max
-            if np.count_nonzero(over):
-                reach[over & (r != np.inf)] = -1.0
-        else:
-            ok = (r >= geo.range_min) & (r <= geo.range_max)
-            reach = np.where(ok, np.minimum(r - cfg.clearing_margin, cfg.raytrace_range),
-                             np.where(r == np.inf, geo.inf_reach, -1.0))
-        seen = np.abs(dz) < reach
-        out = seen[:, 0]
-        for i in range(1, seen.shape[1]):
-            out = out | seen[:, i]
-        return out
-
     def _geometry(self, pairs: list[tuple[Scan, LaserMount]]) -> _ScanGeometry:
-        key = tuple((len(sc), sc.angle_min, sc.angle_increment, sc.range_min, sc.range_max,
-                     m.x, m.y, m.yaw) for sc, m in pairs)
+        key = tuple([(sc.ranges.shape[0], sc.angle_min, sc.angle_increment, sc.range_min, sc.range_max,
+                      m.x, m.y, m.yaw) for sc, m in pairs])
         geo = self._geo_cache.get(key)
         if geo is None:
             if len(self._geo_cache) >= 8:
                 self._geo_cache.clear()
             geo = _ScanGeometry(pairs, self.config, self.footprint_grown)
+            # Hit points in grid-local cells are shifted by n so truncation is floor, unless
+            # every markable hit lies at least a cell inside the window (the base is in its
+            # centre cell; the default configuration): then coordinates are already positive.
+            geo.shift = 0 if geo.marks_inside(self._n, self._res) else self._n
             self._geo_cache[key] = geo
         return geo
 
@@ -519,35 +438,258 @@ class RollingGrid:
         if abs(sx) >= n or abs(sy) >= n:
             self._hits[:] = 0
             self._last[:] = -np.inf
-            self._evidence = _EMPTY
+            self._evidence = self._work[self._ev_row, :0]
             return True
-        # new[row, col] = old[row + sy, col + sx]
-        hb, lb = self._hits_back, self._last_back
-        dst_r = slice(max(0, -sy), n - max(0, sy))
-        src_r = slice(max(0, sy), n - max(0, -sy))
-        dst_c = slice(max(0, -sx), n - max(0, sx))
-        src_c = slice(max(0, sx), n - max(0, -sx))
-        hb[dst_r, dst_c] = self._hits[src_r, src_c]
-        lb[dst_r, dst_c] = self._last[src_r, src_c]
-        # Only the strips that entered the window are cleared (not the whole buffer).
-        for strip in ((slice(0, dst_r.start), slice(None)), (slice(dst_r.stop, n), slice(None)),
-                      (dst_r, slice(0, dst_c.start)), (dst_r, slice(dst_c.stop, n))):
-            hb[strip] = 0
-            lb[strip] = -np.inf
-        self._hits, self._hits_back = hb, self._hits
-        self._last, self._last_back = lb, self._last
+        # new[row, col] = old[row + sy, col + sx]: only the cells holding hits (all others
+        # are 0 / -inf) move; those that leave the window are dropped.
         ev = self._evidence
-        if ev is not None and ev.size:
-            # The cells holding hits move with the window: shift their indices and drop
-            # those that left it (row-major order is kept).
-            rows, cols = np.divmod(ev, n)
-            rows -= sy
-            cols -= sx
-            stay = (rows.view(np.uint64) < n) & (cols.view(np.uint64) < n)  # negatives wrap
-            rows *= n
-            rows += cols
-            self._evidence = rows[stay]
+        assert ev is not None
+        m = _roll_cells(self._hits.reshape(-1), self._last.reshape(-1), ev, n, sx, sy,
+                        self._roll_hits, self._roll_last)
+        self._evidence = ev[:m]
         return True
+
+
+# -- compiled kernels ------------------------------------------------------------------------
+
+# Rows of _ScanGeometry.beams (per beam), columns of .lasers (per laser; the last three:
+# the kernel's per-update values), rows of RollingGrid._work, entries of RollingGrid._consts.
+_B_UNIT_RE, _B_UNIT_IM, _B_OFF_RE, _B_OFF_IM, _B_LO, _B_HI = range(6)
+(_L_MOUNT_RE, _L_MOUNT_IM, _L_BEARING0, _L_SWEEP, _L_HALF_STEP, _L_INV_STEP, _L_START, _L_N_BEAMS,
+ _L_RANGE_MIN, _L_RANGE_MAX, _L_INF_REACH, _L_LZ_RE, _L_LZ_IM, _L_EDGE0) = range(14)
+_W_EV_A, _W_EV_B, _W_OCC, _W_CELLS, _W_CAND, _W_ROWS = range(6)
+(_C_N, _C_MIN_HITS, _C_HIT_WINDOW, _C_DECAY, _C_MARGIN, _C_RAYTRACE, _C_FUSED, _C_CABS, _C_RADIUS,
+ _C_RX0, _C_RY0, _C_RINV, _C_RNX, _C_RNY, _C_CENTRES) = range(15)
+
+
+@njit
+def _grid_step(hits, last, hit_now, work, ev_row, n_ev, consts, r, beams, fp, lasers, raster, t, kr, ki, br, bi,
+               shift, yaw, tx, ty, check_fp, fzr, fzi, c, s):  # pragma: no cover - compiled
+    """Marking, footprint wipe, clearing and decay of one update (see the module docstring).
+
+    Arrays are row-major flat: ``hits`` (n*n,) uint8, ``last`` (n*n,) [s], ``hit_now``
+    (n*n + 1,) bool, all False on entry and exit, ``raster`` the footprint raster's
+    cells. ``work`` (6, n*n) int64: row ``ev_row`` (``_W_EV_A`` or ``_W_EV_B``) holds in
+    its first ``n_ev`` entries the cells holding hits, increasing; the other rows are
+    scratch. ``consts``: the grid's constants (entries ``_C_*``). ``r`` (B,) ranges [m] of
+    all beams; ``beams`` (6, B) and ``lasers`` (L, 14) the scan geometry (rows ``_B_*``,
+    columns ``_L_*``, the last three scratch); ``fp`` (2, K, B) the beams' range
+    intervals inside the grown footprint. A hit maps to grid-local cells as
+    ``(r unit + offset) (kr + i ki) + (br + i bi)``, shifted by ``shift`` cells; the
+    base's pose is ``(tx, ty, yaw)`` grid-local, c, s its cosine and sine; with
+    ``check_fp`` the cells under the footprint (circle centre fzr, fzi) are wiped.
+
+    Returns:
+        ``(E', M)``: the cells holding hits now in ``work[_W_EV_A + _W_EV_B - ev_row, :E']``
+        and the obstacle cells (``hits >= min_hits``) in ``work[_W_OCC, :M]``, both
+        increasing.
+    """
+    ev = work[ev_row, :n_ev]
+    ev_out = work[_W_EV_A + _W_EV_B - ev_row]
+    occ_out = work[_W_OCC]
+    cells = work[_W_CELLS]
+    cand = work[_W_CAND]
+    row_count = work[_W_ROWS]
+    n = int(consts[_C_N])
+    centres = consts[_C_CENTRES:]
+    min_hits = int(consts[_C_MIN_HITS])
+    hit_window = consts[_C_HIT_WINDOW]
+    decay_time = consts[_C_DECAY]
+    margin = consts[_C_MARGIN]
+    raytrace_range = consts[_C_RAYTRACE]
+    fused = consts[_C_FUSED] != 0.0
+    cabs_mode = int(consts[_C_CABS])
+    radius = consts[_C_RADIUS]
+    rx0 = consts[_C_RX0]
+    ry0 = consts[_C_RY0]
+    rinv = consts[_C_RINV]
+    rnx = int(consts[_C_RNX])
+    rny = int(consts[_C_RNY])
+    fp_lo = fp[0]
+    fp_hi = fp[1]
+    # 1. cells hit now, deduplicated through hit_now.
+    nc = 0
+    for j in range(r.shape[0]):
+        rj = r[j]
+        if not (rj >= beams[_B_LO, j] and rj <= beams[_B_HI, j]):  # NaN fails too
+            continue
+        inside_fp = False
+        for q in range(fp_lo.shape[0]):
+            if rj >= fp_lo[q, j] and rj <= fp_hi[q, j]:
+                inside_fp = True
+                break
+        if inside_fp:
+            continue
+        zr = rj * beams[_B_UNIT_RE, j] + beams[_B_OFF_RE, j]
+        zi = rj * beams[_B_UNIT_IM, j] + beams[_B_OFF_IM, j]
+        zr, zi = cmul(zr, zi, kr, ki, fused)
+        col = int(zr + br) - shift  # truncation: floor for the positive shifted values
+        row = int(zi + bi) - shift
+        if col < 0 or col >= n or row < 0 or row >= n:
+            continue
+        cell = row * n + col
+        if not hit_now[cell]:
+            hit_now[cell] = True
+            cells[nc] = cell
+            occ_out[nc] = row  # (scratch until the end)
+            nc += 1
+    _sort_cells(cells, nc, occ_out, n, row_count, ev_out)
+
+    # 2. footprint wipe, clearing and decay of the cells holding hits not hit now.
+    ncand = 0
+    for i in range(ev.shape[0]):
+        e = ev[i]
+        if not hit_now[e]:
+            cand[ncand] = e
+            ncand += 1
+    n_lasers = lasers.shape[0] if r.shape[0] > 0 else 0
+    for q in range(n_lasers):
+        # laser origins (grid-local) and the bearing of each beam 0's lower edge
+        pr, pi = cmul(c, s, lasers[q, _L_MOUNT_RE], lasers[q, _L_MOUNT_IM], fused)
+        lasers[q, _L_LZ_RE] = tx + pr
+        lasers[q, _L_LZ_IM] = ty + pi
+        lasers[q, _L_EDGE0] = (yaw + lasers[q, _L_BEARING0]) * lasers[q, _L_SWEEP] - lasers[q, _L_HALF_STEP]
+    m = 0
+    inv_n = 1.0 / n
+    for i in range(ncand):
+        e = cand[i]
+        row = int((e + 0.5) * inv_n)  # e // n (exact: the error is far below 0.5 / n)
+        cx = centres[e - row * n]
+        cy = centres[row]
+        wiped_fp = False
+        if check_fp and cabs(cx - fzr, cy - fzi, cabs_mode) <= radius:
+            # centre in the footprint (base frame: R^T (p - t)), through the raster
+            px = cx - tx
+            py = cy - ty
+            gi = math.floor((c * px + s * py - rx0) * rinv)
+            gj = math.floor((c * py - s * px - ry0) * rinv)
+            if 0 <= gi < rnx and 0 <= gj < rny and raster[gj * rnx + gi]:
+                hits[e] = 0
+                last[e] = -np.inf
+                wiped_fp = True
+        wipe = (t - last[e]) > decay_time
+        for q in range(n_lasers):
+            if wipe:
+                break
+            dzr = cx - lasers[q, _L_LZ_RE]
+            dzi = cy - lasers[q, _L_LZ_IM]
+            dist = cabs(dzr, dzi, cabs_mode)
+            if not dist < raytrace_range:
+                continue  # beyond every reach of this laser
+            # beam index: floor((bearing - lower edge of beam 0) / step) in [0, 2 pi / step)
+            bearing = math.atan2(dzi, dzr) * lasers[q, _L_SWEEP] - lasers[q, _L_EDGE0]
+            kb = int(_mod_two_pi(bearing) * lasers[q, _L_INV_STEP])
+            if kb >= lasers[q, _L_N_BEAMS]:
+                continue  # outside the field of view
+            rk = r[int(lasers[q, _L_START]) + kb]
+            if rk >= lasers[q, _L_RANGE_MIN] and rk <= lasers[q, _L_RANGE_MAX]:
+                reach = min(rk - margin, raytrace_range)
+            elif rk == np.inf:
+                reach = lasers[q, _L_INF_REACH]
+            else:
+                continue  # NaN, below range_min or above range_max: clears nothing
+            wipe = dist < reach
+        if wipe:
+            hits[e] = 0
+            last[e] = -np.inf
+        elif not wiped_fp:
+            cand[m] = e  # kept
+            m += 1
+
+    # 3. marking, then the kept cells and the cells hit now merged in order.
+    for i in range(nc):
+        e = cells[i]
+        hit_now[e] = False
+        if (t - last[e]) <= hit_window:
+            h = int(hits[e]) + 1  # (no uint8 wrap-around at min_hits = 255)
+            hits[e] = min(h, min_hits)
+        else:
+            hits[e] = 1
+        last[e] = t
+    a = 0
+    b = 0
+    k = 0
+    n_occ = 0
+    while a < m or b < nc:
+        if b >= nc or (a < m and cand[a] < cells[b]):
+            e = cand[a]
+            a += 1
+        else:
+            e = cells[b]
+            b += 1
+        ev_out[k] = e
+        k += 1
+        if hits[e] >= min_hits:
+            occ_out[n_occ] = e
+            n_occ += 1
+    return k, n_occ
+
+
+@njit
+def _sort_cells(cells, nc, rows, n, row_count, tmp):  # pragma: no cover - compiled
+    """Sort ``cells[:nc]`` (row-major flat indices in rows ``rows[:nc]`` of an (n, n) grid)
+    in place: a counting sort by row, then an insertion sort within each row (a few cells)."""
+    row_count[:] = 0
+    for i in range(nc):
+        row_count[rows[i] + 1] += 1
+    for i in range(n):
+        row_count[i + 1] += row_count[i]
+    for i in range(nc):
+        r = rows[i]
+        tmp[row_count[r]] = cells[i]
+        row_count[r] += 1
+    # row_count[r] is now the end of row r's run (and the start of row r + 1's)
+    lo = 0
+    for r in range(n):
+        hi = row_count[r]
+        for i in range(lo + 1, hi):
+            v = tmp[i]
+            j = i - 1
+            while j >= lo and tmp[j] > v:
+                tmp[j + 1] = tmp[j]
+                j -= 1
+            tmp[j + 1] = v
+        lo = hi
+    cells[:nc] = tmp[:nc]
+
+
+@njit
+def _mod_two_pi(a):  # pragma: no cover - compiled
+    """``a % (2 pi)`` (Python's float modulo, as ``np.mod``), fast for a in [-2 pi, 4 pi)."""
+    if 0.0 <= a < _TWO_PI:
+        return a
+    if -_TWO_PI <= a < 0.0:
+        return a + _TWO_PI  # fmod(a, 2 pi) = a, then Python's sign fix (+ 2 pi, rounded)
+    if _TWO_PI <= a < 2.0 * _TWO_PI:
+        return a - _TWO_PI  # fmod is exact here (Sterbenz), and positive
+    return a % _TWO_PI
+
+
+@njit
+def _roll_cells(hits, last, ev, n, sx, sy, tmp_hits, tmp_last):  # pragma: no cover - compiled
+    """Move the cells ``ev`` (increasing, row-major flat) holding hits by (-sx, -sy) cells:
+    ``new[row, col] = old[row + sy, col + sx]``; cells leaving the window are dropped, every
+    other cell stays 0 / -inf. Rewrites ``ev`` in place and returns its new length."""
+    m = ev.shape[0]
+    for i in range(m):
+        e = ev[i]
+        tmp_hits[i] = hits[e]
+        tmp_last[i] = last[e]
+        hits[e] = 0
+        last[e] = -np.inf
+    k = 0
+    for i in range(m):
+        e = ev[i]
+        row = e // n - sy
+        col = e % n - sx
+        if 0 <= row < n and 0 <= col < n:
+            f = row * n + col
+            hits[f] = tmp_hits[i]
+            last[f] = tmp_last[i]
+            ev[k] = f  # k <= i: in place, order kept
+            k += 1
+    return k
+
 
 
 class _ScanGeometry:
@@ -556,6 +698,12 @@ class _ScanGeometry:
     Beams of all lasers are concatenated in the order of the scans; per-beam arrays
     have shape (B,), per-laser arrays shape (L,).
     """
+
+    start: np.ndarray
+    shift: int
+    beams: np.ndarray
+    lasers: np.ndarray
+    fp: np.ndarray
 
     def __init__(self, pairs: list[tuple[Scan, LaserMount]], cfg: PerceptionConfig,
                  footprint: Polygon | None) -> None:
@@ -587,31 +735,17 @@ class _ScanGeometry:
                 lo[k, low], hi[k, low] = np.inf, -np.inf
             keep = np.isfinite(lo).any(axis=1)
             self.fp_lo, self.fp_hi = lo[keep], hi[keep]
-        scans = [p[0] for p in pairs]
-        mounts = [p[1] for p in pairs]
-        self.mount_z = np.array([complex(m.x, m.y) for m in mounts])
-        self.bearing0 = np.array([m.yaw + sc.angle_min for sc, m in pairs])
-        self.sweep = np.array([math.copysign(1.0, sc.angle_increment) for sc in scans])
-        step = np.array([abs(sc.angle_increment) for sc in scans])
-        self.inv_step = 1.0 / step
-        self.half_step = 0.5 * step
-        self.n_beams = np.array([len(sc) for sc in scans], dtype=np.int64)
-        self.last_beam = self.n_beams - 1
-        self.range_min = np.array([sc.range_min for sc in scans])
-        self.range_max = np.array([sc.range_max for sc in scans])
-        self.inf_reach = np.minimum(self.range_max, cfg.raytrace_range)
-        # The clearing reach needs no validity mask when no reading below range_min can
-        # reach past its laser and a no-return reaches raytrace_range (see _seen_through).
-        self.simple_reach = bool(np.all(self.range_min <= cfg.clearing_margin)
-                                 and np.all(cfg.raytrace_range <= self.range_max))
-        self.all_ccw = bool(np.all(self.sweep > 0))
-        # Ranges of all lasers gathered by (laser, beam index in [0, K_l)), K_l > 2 pi / step:
-        # slot start_ext[l] + k holds beam k of laser l for k < n_beams[l], NaN beyond.
-        k_ext = [math.ceil(_TWO_PI * inv) + 2 for inv in self.inv_step]
-        self.start_ext = np.cumsum([0] + k_ext[:-1]).astype(np.int64)
-        self.r_ext = np.full(sum(k_ext), np.nan)
-        self.ext_slices = [(int(a), int(a) + int(nb), int(e))
-                           for a, nb, e in zip(self.start_ext, self.n_beams, self.start)]
+        # Per-laser constants for the clearing kernel (columns _L_*).
+        self.lasers = np.array([
+            (m.x, m.y, m.yaw + sc.angle_min, math.copysign(1.0, sc.angle_increment),
+             0.5 * abs(sc.angle_increment), 1.0 / abs(sc.angle_increment), start, len(sc),
+             sc.range_min, sc.range_max, min(sc.range_max, cfg.raytrace_range), 0.0, 0.0, 0.0)
+            for (sc, m), start in zip(pairs, self.start.tolist())], dtype=np.float64).reshape(-1, 14)
+        # Per-beam constants for the marking kernel (rows _B_*).
+        self.beams = np.ascontiguousarray(np.stack((
+            self.unit_base.real, self.unit_base.imag, self.offset_base.real, self.offset_base.imag,
+            self.mark_lo, self.mark_hi)))
+        self.fp = np.ascontiguousarray(np.stack((self.fp_lo, self.fp_hi)))  # (2, K, B)
         self.r_buf = np.empty(pos)  # this cycle's ranges of all lasers, concatenated
         # Farthest a markable hit can be from the base [m] (laser offset + marking range).
         markable = self.mark_lo <= self.mark_hi
@@ -623,3 +757,14 @@ class _ScanGeometry:
         ``res`` cells whose centre cell ``(n // 2, n // 2)`` holds the base."""
         reach_cells = self.mark_reach / res + 1.0
         return reach_cells <= n // 2 and reach_cells <= n - n // 2 - 1
+
+
+class _NoScans:
+    """The scan geometry of an update without scans: no beams, no lasers."""
+
+    beams = np.empty((6, 0))
+    fp = np.empty((2, 0, 0))
+    lasers = np.empty((0, 14))
+
+
+_NO_SCANS: Any = _NoScans()

@@ -19,14 +19,14 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 import shapely
-from shapely._geometry_helpers import simple_geometries_1d as _linestrings_1d
 from shapely.geometry import Polygon
 
+from obstaware._jit import njit
 from obstaware.errors import DataError
 from obstaware.perception.clustering import dbscan
 from obstaware.perception.config import PerceptionConfig
 
-__all__ = ["cluster_polygons", "hull_polygons", "downsample", "extract_obstacles", "KEEP_WHOLE"]
+__all__ = ["cluster_polygons", "hull_polygons", "grouped_hulls", "downsample", "extract_obstacles", "KEEP_WHOLE"]
 
 
 def downsample(points: np.ndarray, labels: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
@@ -98,16 +98,37 @@ def hull_polygons(points: np.ndarray, labels: np.ndarray, ratio: float, cell_siz
     m = labels.shape[0]
     if m == 0:
         return []
-    group = np.zeros(m, dtype=np.int64)
+    group = np.zeros(m, dtype=np.intp)
     np.cumsum(labels[1:] != labels[:-1], out=group[1:])
     counts = np.bincount(group)
     if counts.min() == 1:  # a line string needs two points: repeat lone ones
         rep = np.where(counts == 1, 2, 1)[group]
         points, group = np.repeat(points, rep, axis=0), np.repeat(group, rep)
+    return grouped_hulls(np.ascontiguousarray(points, dtype=np.float64), group, ratio, cell_size).tolist()
+
+
+def grouped_hulls(points: np.ndarray, group: np.ndarray, ratio: float, cell_size: float) -> np.ndarray:
+    """The hulls of point groups, as an object array of valid polygons (G,).
+
+    Args:
+        points: (M, 2) float64 C-contiguous [m].
+        group: (M,) intp, group numbers 0, 1, ..., G - 1, non-decreasing, each group at
+            least two points (repeat a lone point).
+        ratio, cell_size: as for :func:`cluster_polygons`.
+    """
     # The hull uses the vertices only, so a line string through the points gives the
-    # same hull as a MultiPoint, and is much cheaper to build.
-    # (shapely.linestrings(points, indices=group) without the wrapper's argument handling.)
-    lines = _linestrings_1d(points, group, _LINESTRING, handle_nan=0, out=None)
+    # same hull as a MultiPoint, and is much cheaper to build: from WKB written by a
+    # kernel (the same coordinates, bit for bit, as shapely.linestrings(points,
+    # indices=group), at half its fixed cost of about 20 us).
+    m = points.shape[0]
+    n_groups = int(group[-1]) + 1 if m else 0
+    buf = np.empty(9 * n_groups + 16 * m, dtype=np.uint8)
+    ends = np.empty(n_groups, dtype=np.int64)
+    _wkb_linestrings(points.view(np.uint64), group, buf, ends)
+    data = buf.tobytes()
+    wkb = np.empty(n_groups, dtype=object)
+    wkb[:] = [data[a:b] for a, b in zip([0, *ends.tolist()], ends.tolist())]
+    lines = shapely.lib.from_wkb(wkb, _RAISE)
     try:
         # (shapely.lib's ufunc with the arguments shapely.concave_hull passes it, without
         # the wrapper's per-call overhead.)
@@ -121,19 +142,21 @@ def hull_polygons(points: np.ndarray, labels: np.ndarray, ratio: float, cell_siz
         bad = ~shapely.is_valid(hulls)
         if bad.any():
             hulls[bad] = [_valid_polygon(h, cell_size) for h in hulls[bad]]
-    # (GEOS may return a sliver of ~1e-15 m2 for collinear points.)
-    flat = (shapely.lib.get_type_id(hulls) != _POLYGON) | (shapely.lib.area(hulls) <= 1e-3 * cell_size * cell_size)
-    if np.count_nonzero(flat):
+    # (GEOS may return a sliver of ~1e-15 m2 for collinear points.) A few hulls: a Python
+    # loop is cheaper than four more numpy calls.
+    tiny = 1e-3 * cell_size * cell_size
+    flat = [i for i, (t, a) in enumerate(zip(shapely.lib.get_type_id(hulls).tolist(),
+                                             shapely.lib.area(hulls).tolist())) if t != _POLYGON or a <= tiny]
+    if flat:
         # Points and collinear cells: the hull of the cells themselves.
         hulls[flat] = _grown(hulls[flat], cell_size)
     # GEOS builds the concave hull from whole Delaunay triangles, keeping it a single
     # polygon, and buffers are valid by construction, so no validity pass is made here
     # (it would cost about as much as the hulls); the tests check validity broadly.
-    return hulls.tolist()
+    return hulls  # type: ignore[no-any-return]
 
 
 _POLYGON = int(shapely.GeometryType.POLYGON)
-_LINESTRING = int(shapely.GeometryType.LINESTRING)
 
 
 def _grown(geoms: np.ndarray, cell_size: float) -> np.ndarray:
@@ -146,6 +169,45 @@ def _grown(geoms: np.ndarray, cell_size: float) -> np.ndarray:
     # shapely.buffer(geoms, cell_size / 2, quad_segs=1, cap_style="square", join_style="round"),
     # called as that function calls shapely.lib.buffer, without its per-call checks.
     return shapely.lib.buffer(geoms, cell_size / 2.0, _QUAD_SEGS, _CAP_SQUARE, _JOIN_ROUND, 5.0, _SINGLE)
+
+
+_RAISE = np.uint8(2)  # shapely.io.DecodingErrorOptions.raise
+
+
+@njit
+def _wkb_linestrings(bits, group, buf, ends):  # pragma: no cover - compiled
+    """Little-endian WKB of one 2-D LineString per group into ``buf``.
+
+    ``bits`` (M, 2) uint64: the points' float64 coordinates reinterpreted; ``group``
+    (M,) non-decreasing 0 .. G - 1; ``buf`` at least ``9 G + 16 M`` bytes; ``ends`` (G,)
+    receives where each geometry's bytes end.
+    """
+    m = bits.shape[0]
+    pos = 0
+    i = 0
+    g = 0
+    while i < m:
+        j = i
+        while j < m and group[j] == group[i]:
+            j += 1
+        buf[pos] = 1  # little endian
+        buf[pos + 1] = 2  # wkbLineString (uint32 2)
+        buf[pos + 2] = 0
+        buf[pos + 3] = 0
+        buf[pos + 4] = 0
+        count = j - i
+        for b in range(4):
+            buf[pos + 5 + b] = (count >> (8 * b)) & 0xFF
+        pos += 9
+        for k in range(i, j):
+            for c in range(2):
+                v = bits[k, c]
+                for b in range(8):
+                    buf[pos + b] = (v >> np.uint64(8 * b)) & np.uint64(0xFF)
+                pos += 8
+        ends[g] = pos
+        g += 1
+        i = j
 
 
 _QUAD_SEGS = np.intc(1)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections.abc import Iterable
@@ -11,6 +12,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, MultiPoint, Point, Polygon
 
+from obstaware._jit import njit
 from obstaware.config import WarningConfig
 from obstaware.errors import ConfigurationError, DataError
 from obstaware.geometry.footprint import Footprint
@@ -86,6 +88,30 @@ def _geometry_of(obstacle: Any, vertices: np.ndarray) -> shapely.Geometry:
     return poly if not poly.is_empty else MultiPoint(vertices)
 
 
+# Alert is a frozen dataclass without __slots__, __post_init__ or InitVars: filling its
+# __dict__ builds the same object as Alert(**fields) at a fraction of the cost (about 1
+# vs 5 us here, once per cycle). Falls back to the constructor if that changes.
+_ALERT_FIELDS = dataclasses.fields(Alert)
+_FAST_ALERT = (not hasattr(Alert, "__post_init__") and not hasattr(Alert, "__slots__")
+               and all(f.init for f in _ALERT_FIELDS) and hasattr(Alert(), "__dict__"))
+_ALERT_DEFAULTS = {f.name: f.default for f in _ALERT_FIELDS if f.default is not dataclasses.MISSING}
+_ALERT_FACTORIES = [(f.name, f.default_factory) for f in _ALERT_FIELDS
+                    if f.default_factory is not dataclasses.MISSING]
+
+
+def _new_alert(**fields: Any) -> Alert:
+    """``Alert(**fields)``."""
+    if not _FAST_ALERT:
+        return Alert(**fields)
+    alert = object.__new__(Alert)
+    d = alert.__dict__
+    d.update(_ALERT_DEFAULTS)
+    for name, factory in _ALERT_FACTORIES:
+        d[name] = factory()
+    d.update(fields)
+    return alert
+
+
 def _intensity(d: float, d_crit: float, d_max: float) -> float:
     # Eq. 4 for one distance, the config already validated (see intensity_from_distance)
     return min(1.0, max(0.0, 1.0 - (d - d_crit) / (d_max - d_crit)))
@@ -156,23 +182,21 @@ class ObstacleWarner:
             return d, pts[:, 0, :], pts[:, 1, :]
         # Paper mode: min over footprint sample points x obstacle vertices.
         allv, owner = _all_vertices(obstacles)
-        s = self.footprint.sample_points
-        dx = allv[:, 0][None, :] - s[:, 0][:, None]
-        dy = allv[:, 1][None, :] - s[:, 1][:, None]
-        dx *= dx
-        dy *= dy
-        dx += dy                                            # (n_s, M) squared distances
-        d2v = dx.min(axis=0)                                # per vertex
-        # owner is sorted (obstacles' vertices come in order): per-obstacle minimum and
-        # the first vertex reaching it
-        counts = np.bincount(owner, minlength=n)
-        starts = np.zeros(n, dtype=np.intp)
-        np.cumsum(counts[:-1], out=starts[1:])
-        mins = np.minimum.reduceat(d2v, starts)
-        hits = np.flatnonzero(d2v == np.repeat(mins, counts))
-        first = hits[np.searchsorted(hits, starts)]
-        best_s = np.argmin(dx[:, first], axis=0)
-        return np.sqrt(mins), s[best_s], allv[first]
+        out = self._paper_distances(allv, owner, n)
+        assert out is not None  # _all_vertices checked the vertices
+        return out
+
+    def _paper_distances(self, allv: np.ndarray, owner: np.ndarray, n: int
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """Paper-mode distances of ``n`` obstacles from their vertices ``allv`` (M, 2) and
+        the obstacle of each, ``owner`` (M,), non-decreasing; None if an obstacle has no
+        vertex or a vertex is not finite."""
+        d = np.empty(n)
+        p_fp = np.empty((n, 2))
+        p_obs = np.empty((n, 2))
+        status = _min_distances(np.ascontiguousarray(allv, dtype=np.float64), owner,
+                                self.footprint.sample_points, d, p_fp, p_obs)
+        return (d, p_fp, p_obs) if status == 0 else None
 
     def _resolve_exact_ties(self, geoms: np.ndarray, d: np.ndarray, pts: np.ndarray) -> None:
         """Make the closest obstacle point well defined in exact mode.
@@ -210,30 +234,54 @@ class ObstacleWarner:
         Returns:
             The :class:`~obstaware.Alert` for this step; ``R_{t-1}`` is updated.
         """
-        cfg = self.config
         obstacles = list(obstacles)
         d, p_fp, p_obs = self.distances(obstacles)
-        n = len(obstacles)
-        under = d <= cfg.d_max
-        if not np.any(under):
+        return self._alert(d, p_fp, p_obs, len(obstacles), stamp)
+
+    def _update_geometries(self, geoms: np.ndarray, stamp: float | None = None) -> Alert:
+        """:meth:`update` for an object array (N,) of shapely geometries (the pipeline's
+        polygons), without the per-obstacle conversions."""
+        n = geoms.shape[0]
+        if n == 0 or self.config.distance_mode != "paper":
+            return self.update(geoms.tolist(), stamp=stamp)
+        coords, owner = shapely.lib.get_coordinates(geoms, False, False, True)
+        out = self._paper_distances(coords, owner, n)
+        if out is None:
+            return self.update(geoms.tolist(), stamp=stamp)  # raises the error that names the obstacle
+        return self._alert(*out, n, stamp)
+
+    def _alert(self, d: np.ndarray, p_fp: np.ndarray, p_obs: np.ndarray, n: int, stamp: float | None) -> Alert:
+        """Algorithm 1's step on the distances and closest point pairs of ``n`` obstacles."""
+        cfg = self.config
+        dist = d.tolist()
+        d_max = cfg.d_max
+        under = [i for i, x in enumerate(dist) if x <= d_max]
+        if not under:
             self._previous = None
-            return Alert(n_obstacles=n, stamp=stamp)
-        regions = self._regions(p_obs, under)
-        sel = select_warned_obstacle(d, regions, self._previous, cfg.d_max, cfg.switch_ratio)
+            return _new_alert(n_obstacles=n, stamp=stamp)
+        # (as _regions(p_obs, d <= d_max), for the few obstacles within d_max only)
+        regions = [Region.FRONT] * n
+        c = self.footprint.centroid
+        cx, cy = float(c[0]), float(c[1])
+        pts = p_obs.tolist()
+        for i in under:
+            x, y = pts[i]
+            regions[i] = region_from_bearing(math.atan2(y - cy, x - cx), cfg.theta_front, cfg.theta_back)
+        sel = select_warned_obstacle(dist, regions, self._previous, d_max, cfg.switch_ratio)
         assert sel.warned is not None and sel.closest is not None
-        w, c = sel.warned, sel.closest
+        w, k = sel.warned, sel.closest
         region = regions[w]
         self._previous = region
-        return Alert(
+        return _new_alert(
             region=region,
-            intensity=_intensity(float(d[w]), cfg.d_crit, cfg.d_max),
-            distance=float(d[w]),
+            intensity=_intensity(dist[w], cfg.d_crit, cfg.d_max),
+            distance=dist[w],
             obstacle_index=w,
             closest_points=(p_fp[w].copy(), p_obs[w].copy()),
             held=sel.held,
-            closest_distance=float(d[c]),
-            closest_region=regions[c],
-            closest_index=c,
+            closest_distance=dist[k],
+            closest_region=regions[k],
+            closest_index=k,
             n_obstacles=n,
             stamp=stamp,
         )
@@ -253,3 +301,53 @@ class ObstacleWarner:
                 continue
             out.append(region_from_bearing(math.atan2(y - cy, x - cx), cfg.theta_front, cfg.theta_back))
         return out
+
+
+@njit
+def _min_distances(allv, owner, s, d, p_fp, p_obs):  # pragma: no cover - compiled
+    """Per obstacle, the smallest distance [m] between a vertex and a sample point.
+
+    ``allv`` (M, 2) vertices, ``owner`` (M,) their obstacles (non-decreasing), ``s`` (S, 2)
+    the footprint's sample points. Writes ``d`` (N,) and the closest pair, ``p_fp`` (N, 2)
+    (a sample point) and ``p_obs`` (N, 2) (a vertex): the first vertex reaching the
+    minimum, and its first sample point reaching it.
+
+    Returns:
+        0; 1 if an obstacle has no vertex (or ``owner`` is not non-decreasing in
+        [0, N)), 2 if a vertex is not finite (the outputs are then undefined).
+    """
+    n = d.shape[0]
+    m = allv.shape[0]
+    if m == 0 or owner[0] != 0 or owner[m - 1] != n - 1:
+        return 1
+    for v in range(1, m):
+        if owner[v] - owner[v - 1] > 1 or owner[v] < owner[v - 1]:
+            return 1
+    lo = 0
+    for o in range(n):
+        hi = lo
+        while hi < m and owner[hi] == o:
+            hi += 1
+        best = np.inf
+        bs = 0
+        bv = lo
+        for v in range(lo, hi):
+            vx = allv[v, 0]
+            vy = allv[v, 1]
+            if not (math.isfinite(vx) and math.isfinite(vy)):
+                return 2
+            for k in range(s.shape[0]):
+                dx = vx - s[k, 0]
+                dy = vy - s[k, 1]
+                d2 = dx * dx + dy * dy
+                if d2 < best:
+                    best = d2
+                    bs = k
+                    bv = v
+        d[o] = math.sqrt(best)
+        p_fp[o, 0] = s[bs, 0]
+        p_fp[o, 1] = s[bs, 1]
+        p_obs[o, 0] = allv[bv, 0]
+        p_obs[o, 1] = allv[bv, 1]
+        lo = hi
+    return 0
