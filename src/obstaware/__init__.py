@@ -64,6 +64,7 @@ _LAZY: dict[str, str] = {
     "QPSolverError": "obstaware.control.clik",
     "CollaborativeCarrier": "obstaware.control.carrier",
     "CarrierCommand": "obstaware.control.carrier",
+    "warm_up": "obstaware.warmup",
     # --- simulation ---
     # sim-section
     "Scenario": "obstaware.sim.scenario",
@@ -126,6 +127,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from obstaware.control.admittance import AdmittanceController
     from obstaware.control.blending import AdaptiveBlender
     from obstaware.control.carrier import CarrierCommand, CollaborativeCarrier
+    from obstaware.warmup import warm_up
     from obstaware.control.clik import QPSolverError, WholeBodyCLIK
     from obstaware.control.config import (
         AdmittanceConfig,

@@ -856,9 +856,13 @@ class CarryingLoop:
 
     # ----------------------------------------------------------------- life cycle
     def open(self) -> Self:
-        """Open the warning loop's devices (belt first, the base with them), then the arm and the mocap."""
+        """Compile the kernels, open the warning loop's devices (belt first, the base with
+        them), then the arm and the mocap."""
         if self._opened:
             return self
+        from obstaware.warmup import warm_up
+
+        warm_up(perception=False)  # the warning loop warms the perception kernels
         try:
             self.warning_loop.open()
             self._stack.callback(self.warning_loop.close)

@@ -666,9 +666,13 @@ class WarningLoop:
 
     # ----------------------------------------------------------------- life cycle
     def open(self) -> WarningLoop:
-        """Open every device (belt first, so a fault can be shown as soon as possible)."""
+        """Compile the kernels (see :func:`obstaware.warmup.warm_up`), then open every device
+        (belt first, so a fault can be shown as soon as possible)."""
         if self._opened:
             return self
+        from obstaware.warmup import warm_up
+
+        warm_up(control=False)  # before any sensor streams: the first cycle must not compile
         try:
             if self.recorder is not None:
                 self._stack.callback(self.recorder.close)

@@ -1,0 +1,81 @@
+"""Compile (or load from numba's disk cache) every hot-path kernel before a real-time loop.
+
+A kernel is compiled on its first call (:mod:`obstaware._jit`): about 10-25 s on a machine
+that has never run obstaware, under a second once the machine code is cached. A live
+loop must not pay that inside its first cycle (its sensors would look stale and the
+robot would stop), so the live loops call :func:`warm_up` before they start; a script
+driving the library directly can do the same.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+
+import numpy as np
+
+__all__ = ["warm_up"]
+
+log = logging.getLogger(__name__)
+
+_SLOW = 3.0  # [s]: a warm-up longer than this was a compilation, worth a log line
+
+
+def warm_up(*, perception: bool = True, control: bool = True) -> float:
+    """Run the Obstacle Warning Module and the Collaborative Carrying Module once on
+    synthetic inputs, with throwaway objects (nothing of the caller's changes).
+
+    Args:
+        perception: warm up the grid, clustering, hull and warner kernels.
+        control: warm up the carrier's kernels (both its closed form and its solver path).
+
+    Returns:
+        The time it took [s].
+    """
+    t0 = time.perf_counter()
+    if perception:
+        _warm_perception()
+    if control:
+        _warm_control()
+    took = time.perf_counter() - t0
+    if took > _SLOW:
+        log.info("compiled obstaware's kernels in %.1f s (cached on disk for the next runs)", took)
+    return took
+
+
+def _warm_perception() -> None:
+    from obstaware.geometry.footprint import Footprint
+    from obstaware.perception.module import ObstacleWarningModule
+    from obstaware.perception.scan import LaserMount, Scan
+
+    module = ObstacleWarningModule(Footprint.paper_default())
+    n = 541
+    angles = np.linspace(-2.4, 2.4, n)
+    # a wall 1.2 m ahead and a post on the left: clusters, hulls and an alert
+    ranges = np.minimum(1.2 / np.maximum(np.cos(angles), 1e-3), 8.0)
+    ranges[400:420] = 0.9
+    mounts = (LaserMount(x=0.5, name="front"), LaserMount(x=-0.5, yaw=math.pi, name="back"))
+    for k in range(3):
+        t = 0.1 * k
+        scans = [
+            (Scan(ranges, -2.4, 4.8 / (n - 1), 0.05, 40.0, stamp=t, frame_id=m.name), m)
+            for m in mounts
+        ]
+        module.update(scans, (0.01 * k, 0.0, 0.0), t)
+
+
+def _warm_control() -> None:
+    from obstaware.control import UR16E_Q_DEF, CollaborativeCarrier
+
+    carrier = CollaborativeCarrier()
+    q = np.array([0.0, 0.0, 0.0, *UR16E_Q_DEF])
+    hand = np.array([0.1, 0.0, 0.0])
+    for k in range(3):
+        cmd = carrier.step(np.array([20.0, 0.0, 0.0]), hand, q, 0.002 * k)
+        q = q + 0.002 * cmd.qdot
+    # the CLIK alone, asked for 10 m/s: the speed bounds bind and the solver path runs
+    clik = carrier.clik
+    T = carrier.kinematics.fk(q)
+    clik.compute_velocity(q, T, np.array([10.0, 0.0, 0.0, 0.0, 0.0, 0.0]), 0.002)
+    clik.bounds(q, 0.002)

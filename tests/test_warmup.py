@@ -1,0 +1,91 @@
+"""warm_up() compiles every kernel a live loop calls: afterwards, real data and a real
+control run compile nothing more (a compilation inside a live cycle would stall it for
+seconds and stop the robot)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from obstaware import _jit
+from tests.conftest import shared_scans_dir
+
+BAG = shared_scans_dir() / "obstacle_detector_front_rear.bag"
+
+SCRIPT = textwrap.dedent(
+    """
+    import importlib, json, math, sys
+    import numpy as np
+    from obstaware.warmup import warm_up
+
+    warm_up()
+    names = ["obstaware.control.kernels", "obstaware.perception.grid",
+             "obstaware.perception.clustering", "obstaware.perception.polygons",
+             "obstaware.perception._numeric", "obstaware.perception.module",
+             "obstaware.warning.warner"]
+
+    def signatures():
+        out = {}
+        for name in names:
+            mod = importlib.import_module(name)
+            for attr, obj in vars(mod).items():
+                if hasattr(obj, "signatures") and hasattr(obj, "py_func"):
+                    out[f"{name}.{attr}"] = len(obj.signatures)
+        return out
+
+    before = signatures()
+    # a real recording through the module, with the live loop's default configuration
+    from obstaware import LaserMount, ObstacleWarningModule, Footprint
+    from obstaware.replay.reader import read_scans
+    module = ObstacleWarningModule(Footprint.paper_default())
+    mounts = {"/front_scan": LaserMount(0.23565, -0.0005, 0.0, name="front"),
+              "/rear_scan": LaserMount(-0.23832, 0.00542, math.pi, name="rear")}
+    latest, n = {}, 0
+    for topic, scan in read_scans(sys.argv[1]):
+        latest[topic] = scan
+        if topic == "/front_scan" and "/rear_scan" in latest:
+            module.update([(latest[t], mounts[t]) for t in mounts], (0.0, 0.0, 0.0), scan.stamp)
+            n += 1
+            if n >= 60:
+                break
+    # a carrying run with lists, arrays, the hand lost, a stop and the solver
+    from obstaware.control import UR16E_Q_DEF, CollaborativeCarrier
+    carrier = CollaborativeCarrier()
+    q = np.array([0.0, 0.0, 0.0, *UR16E_Q_DEF])
+    for k in range(300):
+        force = [300.0, 5.0, 0.0] if k < 100 else np.array([15.0, 0.0, 1.0])
+        hand = None if 150 < k < 170 else (0.1, 0.0, 0.0)
+        stamp = 0.002 * k if k != 200 else float("nan")
+        cmd = carrier.step(force, hand, q if k % 2 else q.tolist(), stamp)
+        q = q + 0.002 * cmd.qdot
+    after = signatures()
+    print(json.dumps({"n": n, "before": before, "after": after}))
+    """
+)
+
+
+@pytest.mark.skipif(not _jit.ENABLED, reason="kernels run as plain Python (OBSTAWARE_JIT=0)")
+@pytest.mark.skipif(not BAG.exists(), reason=f"shared recording {BAG} not found")
+def test_after_warm_up_nothing_compiles() -> None:
+    pytest.importorskip("rosbags")
+    out = subprocess.run(
+        [sys.executable, "-c", SCRIPT, str(BAG)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env={**os.environ, "PYTHONWARNINGS": "error"},
+        check=False,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    assert result["n"] == 60
+    before, after = result["before"], result["after"]
+    assert len(before) > 20  # the kernels were found
+    grown = {k: (before[k], after[k]) for k in after if after[k] != before.get(k)}
+    assert not grown, f"compiled after warm_up (signatures before, after): {grown}"
+    assert all(v >= 1 for k, v in before.items() if k.endswith("carrier_step"))
