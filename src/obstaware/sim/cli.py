@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
 from obstaware.errors import ConfigurationError
 
@@ -82,6 +83,7 @@ def main(args: argparse.Namespace) -> int:
     )
     out = args.out if args.out is not None else default_out_dir(
         scenario.name, scenario.operator.persona, scenario.belt.enabled)
+    warm_up(scenario, quiet=args.quiet)
     result = run_scenario(scenario, out_dir=out, plots=not args.no_plots, progress=not args.quiet)
     if not args.quiet:
         for line in report_lines(result.summary, result.timing):
@@ -93,6 +95,38 @@ def main(args: argparse.Namespace) -> int:
         print(f"summary:  {o['summary']}\nlog:      {o['log']}")
     sys.stdout.flush()
     return 0
+
+
+def warm_up(scenario: Any, quiet: bool = False, notice_after: float = 1.0) -> float:
+    """Run ``scenario`` for 0.2 simulated seconds first, so that every compiled kernel
+    (simulation, warning module, carrier) is compiled, or loaded from numba's disk cache,
+    before the timed run; say so when that takes longer than ``notice_after`` [s] (a
+    first run on a machine compiles for about half a minute). Returns the time it took [s]."""
+    import threading
+    import time
+
+    from obstaware.sim.runner import Simulation
+
+    done = threading.Event()
+
+    def notice() -> None:
+        if not done.wait(notice_after) and not quiet:
+            print(
+                "compiling obstaware's kernels (only on the first run on this machine, "
+                "about half a minute) ...",
+                flush=True,
+            )
+
+    t0 = time.perf_counter()
+    noticer = threading.Thread(target=notice, name="obstaware-warm-up-notice", daemon=True)
+    noticer.start()
+    try:
+        run = scenario.run.model_copy(update={"max_duration": 0.2})
+        Simulation(scenario.model_copy(update={"run": run})).run()
+    finally:
+        done.set()
+        noticer.join()
+    return time.perf_counter() - t0
 
 
 def report_lines(s: dict, timing: dict) -> list[str]:
