@@ -49,7 +49,11 @@ SCRIPT = textwrap.dedent(
     for topic, scan in read_scans(sys.argv[1]):
         latest[topic] = scan
         if topic == "/front_scan" and "/rear_scan" in latest:
-            module.update([(latest[t], mounts[t]) for t in mounts], (0.0, 0.0, 0.0), scan.stamp)
+            # every third cycle with the front laser alone (a live loop whose other laser
+            # is late), with its ranges read-only as an adapter may hand them over
+            pairs = [(latest[t], mounts[t]) for t in mounts][: 1 if n % 3 == 2 else 2]
+            pairs[0][0].ranges.flags.writeable = False
+            module.update(pairs, (0.0, 0.0, 0.0), scan.stamp)
             n += 1
             if n >= 60:
                 break

@@ -383,8 +383,9 @@ class RollingGrid:
         tx, ty = x - ix * res, y - iy * res
         if pairs:
             geo = self._geometry(pairs)
-            r_all = pairs[0][0].ranges if len(pairs) == 1 else np.concatenate(
-                [p[0].ranges for p in pairs], out=geo.r_buf)
+            # always into the cycle's own buffer, also for one laser: a scan's ranges may be
+            # read-only, which numba types differently (a second compilation mid-run)
+            r_all = np.concatenate([p[0].ranges for p in pairs], out=geo.r_buf)
             shift = geo.shift
             k = complex(c, s) / res
             b = complex(tx / res + shift, ty / res + shift)
