@@ -53,7 +53,8 @@ SCRIPT = textwrap.dedent(
             # is late), with its ranges read-only as an adapter may hand them over
             pairs = [(latest[t], mounts[t]) for t in mounts][: 1 if n % 3 == 2 else 2]
             pairs[0][0].ranges.flags.writeable = False
-            module.update(pairs, (0.0, 0.0, 0.0), scan.stamp)
+            # (the base pose creeps forward, so that the rolling grid rolls)
+            module.update(pairs, (0.03 * n, 0.0, 0.0), scan.stamp)
             n += 1
             if n >= 60:
                 break

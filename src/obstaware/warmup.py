@@ -56,13 +56,16 @@ def _warm_perception() -> None:
     ranges = np.minimum(1.2 / np.maximum(np.cos(angles), 1e-3), 8.0)
     ranges[400:420] = 0.9
     mounts = (LaserMount(x=0.5, name="front"), LaserMount(x=-0.5, yaw=math.pi, name="back"))
-    for k in range(4):  # both lasers, then one (a live loop may see either)
+    # both lasers, then one (a live loop may see either); standing, so that cells collect
+    # hits and make obstacles; then a move far enough for the grid to roll
+    poses = ((0.0, 0.0, 0.0),) * 4 + ((1.0, 0.3, 0.2),)
+    for k, pose in enumerate(poses):
         t = 0.1 * k
         scans = [
             (Scan(ranges, -2.4, 4.8 / (n - 1), 0.05, 40.0, stamp=t, frame_id=m.name), m)
             for m in mounts[: 2 if k < 2 else 1]
         ]
-        module.update(scans, (0.01 * k, 0.0, 0.0), t)
+        module.update(scans, pose, t)
 
 
 def _warm_control() -> None:
