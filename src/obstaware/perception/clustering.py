@@ -268,6 +268,8 @@ def _grid_dbscan(flat, padded_of, img, offsets, cols, widths, min_samples, paren
             continue
         y = rows_of[i]
         x = cols_of[i]
+        # (find and union are written out twice below on purpose: as numba helper
+        # functions they made this kernel 1.6x slower, 0.044 -> 0.073 ms in bench_perception)
         a = i  # the root of i's tree (every neighbour j visited comes after i: j > i)
         while parent[a] != a:
             parent[a] = parent[parent[a]]
