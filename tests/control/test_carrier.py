@@ -237,3 +237,13 @@ def test_the_carrying_demo_example_runs_and_passes(capsys: pytest.CaptureFixture
     spec.loader.exec_module(demo)
     assert demo.main(["--seconds", "1.0"]) == 0
     assert "OK: the base carried the motion" in capsys.readouterr().out
+
+
+def test_a_non_finite_hand_sample_stops_even_when_too_old_to_use() -> None:
+    carrier = CollaborativeCarrier()
+    q = np.array([0.0, 0.0, 0.0, *UR16E_Q_DEF])
+    assert not carrier.step([10.0, 0, 0], [0.1, 0, 0], q, 0.0).stop
+    old = carrier.step([10.0, 0, 0], [0.1, 0, 0], q, 0.002, hand_stamp=-5.0)
+    assert not old.stop and not old.hand_used  # too old: admittance only
+    bad = carrier.step([10.0, 0, 0], [math.nan, 0, 0], q, 0.004, hand_stamp=-5.0)
+    assert bad.stop and "v_hand_world" in bad.reason

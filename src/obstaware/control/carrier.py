@@ -221,11 +221,13 @@ class CollaborativeCarrier:
                 f"now {stamp!r} s (max_input_age {self._max_age} s)",
             )
         hand_used = False
+        hand_code = 0.0  # the kernel's C_HAND: no sample, used, given but too old
         if v_hand_world is not None:
             if not _load(self._hand, v_hand_world, 3):
                 return self._stop(stamp, _bad_hand(v_hand_world))
             # a sample too old to use: admittance only
             hand_used = hand_stamp is None or abs(stamp - hand_stamp) <= self._max_hand_age
+            hand_code = 1.0 if hand_used else 2.0
         # -- time
         last = self._last_stamp
         if last is None:
@@ -252,7 +254,7 @@ class CollaborativeCarrier:
             dt_bounds,
             self._leash,
             not self._anchored,
-            hand_used,
+            hand_code,
             clik._shortcut and clik._try_shortcut,
         )
         args = self._kernel_args()

@@ -631,7 +631,7 @@ C_DT = 1  # since the previous step [s] (0 on the first)
 C_DT_BOUNDS = 2  # for the position-limit bounds [s]
 C_LEASH = 3  # max |p_d - p| [m]
 C_ANCHOR = 4  # 1: re-anchor the reference at the measured pose
-C_HAND = 5  # 1: the hand velocity enters v_d
+C_HAND = 5  # 0: no hand sample; 1: the hand velocity enters v_d; 2: given but too old
 C_TRY = 6  # 1: try the unconstrained shortcut
 C_BAD = 7  # out: 1 force, 2 q, 3 hand not finite
 C_ALPHA = 8  # out
@@ -673,7 +673,7 @@ def carrier_step(
     state has changed.
     """
     n = q.shape[0]
-    use_hand = ctl[C_HAND] != 0.0
+    use_hand = ctl[C_HAND] == 1.0
     for k in range(3):
         if not math.isfinite(force[k]):
             ctl[C_BAD] = 1.0
@@ -682,7 +682,7 @@ def carrier_step(
         if not math.isfinite(q[k]):
             ctl[C_BAD] = 2.0
             return INVALID_INPUT
-    if use_hand:
+    if ctl[C_HAND] != 0.0:  # a sample was given: finite even when too old to use
         for k in range(3):
             if not math.isfinite(hand[k]):
                 ctl[C_BAD] = 3.0
