@@ -11,7 +11,7 @@ import csv
 import json
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -71,6 +71,36 @@ class ReplaySummary:
         return out
 
 
+def collect_mount_edges(edges: dict[str, tuple[str, Pose2D]], transforms: Sequence[Any],
+                        base_frame: str) -> None:
+    """Add the transforms that can place a laser on the base to ``edges`` (child ->
+    ``(parent, T_parent_child)``, the first of each child kept): every static one
+    (``/tf_static``) and, on ``/tf``, those straight from ``base_frame``."""
+    for tr in transforms:
+        if tr.static or tr.parent == base_frame:
+            edges.setdefault(tr.child, (tr.parent, tr.pose))
+
+
+def mount_from_edges(edges: dict[str, tuple[str, Pose2D]], base_frame: str,
+                     frame: str) -> Pose2D | None:
+    """``T_base_frame`` composed along the tf tree (``base -> mount -> ... -> frame``), or
+    None when the chain does not reach ``base_frame``. Planar: each link's roll and pitch
+    are dropped, as for a direct transform."""
+    T = Pose2D(0.0, 0.0, 0.0)
+    seen = {frame}
+    while frame != base_frame:
+        link = edges.get(frame)
+        if link is None:
+            return None
+        parent, T_parent_child = link
+        T = T_parent_child @ T
+        if parent in seen:  # a loop in the tree: no answer
+            return None
+        seen.add(parent)
+        frame = parent
+    return T
+
+
 def _mounts(cfg: ReplayConfig, laser_topics: list[str], static_tf: dict[str, Pose2D],
             frames: dict[str, str], embedded: dict[str, LaserMount]) -> dict[str, LaserMount]:
     mounts: dict[str, LaserMount] = {}
@@ -92,7 +122,8 @@ def _mounts(cfg: ReplayConfig, laser_topics: list[str], static_tf: dict[str, Pos
         raise ConfigurationError(
             f"no mounting pose for laser topic {topic!r}: give [[replay.lasers]] topic = {topic!r} "
             f"with mount = {{ x = ..., y = ..., yaw = ... }} (the recording has no "
-            f"{cfg.replay.base_frame} -> {frame or '<laser frame>'} transform in /tf_static)"
+            f"chain of transforms from {cfg.replay.base_frame} to {frame or '<laser frame>'} in "
+            f"/tf_static)"
         )
     return mounts
 
@@ -150,19 +181,22 @@ def replay(
 
         # static transforms and laser frame names need a first look at the data
         static_tf: dict[str, Pose2D] = {}
+        edges: dict[str, tuple[str, Pose2D]] = {}
         frames: dict[str, str] = {}
         missing = [t for t in laser_topics if t not in rec.embedded_mounts and not any(
             laser.topic == t and laser.mount is not None for laser in cfg.replay.lasers)]
         if missing:
+            base = cfg.replay.base_frame
             for topic, _, obj in rec.messages(missing + tf_topics):
                 if isinstance(obj, Scan):
                     frames.setdefault(topic, obj.frame_id.lstrip("/"))
                 elif isinstance(obj, list):
-                    for tr in obj:
-                        if tr.parent == cfg.replay.base_frame:
-                            static_tf.setdefault(tr.child, tr.pose)
-                if len(frames) == len(missing) and all(f in static_tf for f in frames.values()):
-                    break
+                    collect_mount_edges(edges, obj, base)
+                if len(frames) == len(missing):
+                    static_tf = {f: T for f in frames.values()
+                                 if (T := mount_from_edges(edges, base, f)) is not None}
+                    if len(static_tf) == len(set(frames.values())):
+                        break
         mounts = _mounts(cfg, laser_topics, static_tf, frames, rec.embedded_mounts)
 
         footprint, T_base_footprint = cfg.footprint.build(cfg.warning.n_footprint_points)
