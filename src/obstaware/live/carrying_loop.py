@@ -76,7 +76,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Self
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -91,6 +91,7 @@ from obstaware.adapters.base import (
 )
 from obstaware.errors import AdapterError, AdapterTimeoutError, ConfigurationError
 from obstaware.live.carrying_config import ArmSpec, BaseSpec, CarryingSpec, MocapSpec
+from obstaware.live.lifecycle import LoopLifecycle
 from obstaware.live.config import LiveConfig, load_live_config
 from obstaware.live.runner import PeriodicTask, Task
 from obstaware.warning.alert import Alert
@@ -722,7 +723,7 @@ def _write_carrying(recorder: Any, sample: dict[str, Any]) -> None:
 # --------------------------------------------------------------------------- the loop
 
 
-class CarryingLoop:
+class CarryingLoop(LoopLifecycle):
     """The warning loop plus the carrying loop, in one process (``obstaware run`` with ``[arm]``).
 
     Args:
@@ -797,8 +798,7 @@ class CarryingLoop:
         for task in (self.mocap_reader, self.task, self.record_task):
             if task is not None:
                 runner.add_task(task)
-        self._stack = contextlib.ExitStack()
-        self._opened = False
+        super().__init__()
         self._old_switch: float | None = None
 
     # ----------------------------------------------------------------- building
@@ -855,43 +855,25 @@ class CarryingLoop:
         return self.warning_loop.belt
 
     # ----------------------------------------------------------------- life cycle
-    def open(self) -> Self:
-        """Compile the kernels, open the warning loop's devices (belt first, the base with
-        them), then the arm and the mocap."""
-        if self._opened:
-            return self
+    def _warm_up(self) -> None:
         from obstaware.warmup import warm_up
 
-        warm_up(perception=False)  # the warning loop warms the perception kernels
+        warm_up(perception=False)  # the warning loop's open() warms the perception kernels
+
+    def _open_devices(self) -> None:
+        """The warning loop's devices (belt first, the base with them), then the arm and the
+        mocap (closed first: the arm stops before anything else closes)."""
+        self.warning_loop.open()
+        self._stack.callback(self.warning_loop.close)
+        for adapter in (self.arm, self.mocap):
+            if adapter is not None:
+                self._stack.enter_context(adapter)
+
+    def _close_devices(self) -> None:
         try:
-            self.warning_loop.open()
-            self._stack.callback(self.warning_loop.close)
-            for adapter in (self.arm, self.mocap):
-                if adapter is not None:
-                    self._stack.enter_context(adapter)  # closed first (LIFO): the arm stops
-        except BaseException:
             self._stack.close()
-            raise
-        self._opened = True
-        return self
-
-    def close(self) -> None:
-        """Stop every task (the carrying task stops the robot), close the devices and the recording."""
-        self.runner.stop()
-        try:
-            if self.runner.running:
-                self.runner.join()
         finally:
-            try:
-                self._stack.close()
-            finally:
-                self._restore_switch_interval()
-
-    def __enter__(self) -> Self:
-        return self.open()
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+            self._restore_switch_interval()
 
     def _set_switch_interval(self) -> None:
         if self.spec.switch_interval > 0.0 and self._old_switch is None:
@@ -908,10 +890,6 @@ class CarryingLoop:
         self.open()
         self._set_switch_interval()
         self.runner.start()
-
-    def stop(self) -> None:
-        """Ask every task to stop (the carrying task then stops the robot)."""
-        self.runner.stop()
 
     def run(self, duration: float | None = None) -> None:
         """Run in the foreground until stopped, ``duration`` [s] or Ctrl-C."""

@@ -41,12 +41,13 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Protocol, Self
+from typing import Any, Protocol
 
 from obstaware.adapters.base import BaseAdapter, HapticAdapter, ScanFrame, ScannerAdapter
 from obstaware.errors import AdapterTimeoutError, ConfigurationError
 from obstaware.geometry.frames import Pose2D
 from obstaware.live.config import LiveConfig, LoopSpec, load_live_config
+from obstaware.live.lifecycle import LoopLifecycle
 from obstaware.live.runner import LiveRunner, PeriodicTask, Task
 from obstaware.perception.scan import LaserMount, Scan
 from obstaware.warning.alert import Alert
@@ -538,7 +539,7 @@ def build_module(config: LiveConfig) -> tuple[WarningModuleLike, Any, Pose2D]:
     return module, footprint, T_base_footprint
 
 
-class WarningLoop:
+class WarningLoop(LoopLifecycle):
     """The live warning loop, wired from devices (or from a :class:`LiveConfig`).
 
     Args:
@@ -610,8 +611,7 @@ class WarningLoop:
             tasks.append(odo)
         tasks.append(self.warning)
         self.runner = LiveRunner(tasks, clock=clock)
-        self._stack = contextlib.ExitStack()
-        self._opened = False
+        super().__init__()
 
     @classmethod
     def from_config(
@@ -665,52 +665,26 @@ class WarningLoop:
         return loop
 
     # ----------------------------------------------------------------- life cycle
-    def open(self) -> WarningLoop:
-        """Compile the kernels (see :func:`obstaware.warmup.warm_up`), then open every device
-        (belt first, so a fault can be shown as soon as possible)."""
-        if self._opened:
-            return self
+    def _warm_up(self) -> None:
         from obstaware.warmup import warm_up
 
-        warm_up(control=False)  # before any sensor streams: the first cycle must not compile
-        try:
-            if self.recorder is not None:
-                self._stack.callback(self.recorder.close)
-                if self.footprint is not None and self.T_base_footprint is not None:
-                    self.recorder.write_footprint(self.footprint, self.T_base_footprint)
-            for adapter in [self.belt, self.base, *self.scanners]:
-                if adapter is not None:
-                    self._stack.enter_context(adapter)
-        except BaseException:
-            self._stack.close()
-            raise
-        self._opened = True
-        return self
+        warm_up(control=False)
 
-    def close(self) -> None:
-        """Stop the tasks, stop the belt, close every device and the recording."""
-        self.runner.stop()
-        try:
-            if self.runner.running:
-                self.runner.join()
-        finally:
-            self._stack.close()
-
-    def __enter__(self) -> Self:
-        self.open()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def _open_devices(self) -> None:
+        """The recording, then every device: belt first, so that a fault can be shown as
+        soon as possible."""
+        if self.recorder is not None:
+            self._stack.callback(self.recorder.close)
+            if self.footprint is not None and self.T_base_footprint is not None:
+                self.recorder.write_footprint(self.footprint, self.T_base_footprint)
+        for adapter in [self.belt, self.base, *self.scanners]:
+            if adapter is not None:
+                self._stack.enter_context(adapter)
 
     def start(self) -> None:
         """Start the tasks in the background (returns at once)."""
         self.open()
         self.runner.start()
-
-    def stop(self) -> None:
-        """Ask the tasks to stop."""
-        self.runner.stop()
 
     def run(self, duration: float | None = None) -> None:
         """Run in the foreground until stopped, ``duration`` [s] or Ctrl-C."""
