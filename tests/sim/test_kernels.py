@@ -11,30 +11,7 @@ from hypothesis import strategies as st
 from obstaware.sim.lidar import cast_beams, segment_columns
 from obstaware.sim.operator import walk
 from obstaware.sim.runner import finish_cycle
-from obstaware.sim.world import advance_robot, hypot2, limit_velocities, rectangle
-
-# normal magnitudes, zero, infinities and NaN (subnormal results may differ in the last
-# bit; no simulated quantity gets anywhere near 1e-300)
-_floats = st.floats(allow_nan=True, allow_infinity=True, width=64).filter(
-    lambda v: v == 0.0 or not math.isfinite(v) or abs(v) >= 1e-300)
-
-
-@given(x=_floats, y=_floats)
-def test_hypot2_is_pythons_hypot_bit_for_bit(x: float, y: float) -> None:
-    expected = math.hypot(x, y)
-    for got in (hypot2(x, y), hypot2.py_func(x, y)):
-        assert (math.isnan(got) and math.isnan(expected)) or got == expected
-
-
-def test_hypot2_on_many_random_magnitudes() -> None:
-    rng = np.random.default_rng(7)
-    for scale in (1e-290, 1e-3, 1.0, 1e3, 1e300):
-        a = rng.normal(size=2000) * scale
-        b = rng.normal(size=2000) * scale * rng.uniform(0.0, 2.0, 2000)
-        b[:50] = 0.0
-        assert [hypot2(x, y) for x, y in zip(a.tolist(), b.tolist())] == [
-            math.hypot(x, y) for x, y in zip(a.tolist(), b.tolist())]
-
+from obstaware.sim.world import advance_robot, limit_velocities, rectangle
 
 def _scene(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     boxes = [rectangle(rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-3, 3),

@@ -45,7 +45,7 @@ import numpy as np
 from obstaware._jit import njit
 from obstaware.geometry.regions import Region
 from obstaware.sim.scenario import CarriedBox, OperatorModel
-from obstaware.sim.world import hypot2, rectangle
+from obstaware.sim.world import rectangle
 
 __all__ = ["SimulatedOperator"]
 
@@ -407,14 +407,14 @@ def walk(state: np.ndarray, params: np.ndarray, dt: float, fx: float, fy: float)
     # Walking acceleration limit towards the wanted velocity.
     dvx = state[4] - vx
     dvy = state[5] - vy
-    n = hypot2(dvx, dvy)
+    n = math.hypot(dvx, dvy)
     a = params[0] * dt
     if n > a:
         dvx, dvy = dvx * a / n, dvy * a / n
     vx += dvx
     vy += dvy
     # Held back by the box if the robot resists harder than the operator pushes.
-    f = hypot2(fx, fy)
+    f = math.hypot(fx, fy)
     fmax = params[1]
     if f > fmax:
         k = (f - fmax) / (_HUMAN_DAMPING * f)
@@ -424,7 +424,7 @@ def walk(state: np.ndarray, params: np.ndarray, dt: float, fx: float, fy: float)
     state[3] = vy
     state[0] += vx * dt
     state[1] += vy * dt
-    state[6] += _TWO_PI * hypot2(vx, vy) * dt / params[2]
+    state[6] += _TWO_PI * math.hypot(vx, vy) * dt / params[2]
 
 
 @njit

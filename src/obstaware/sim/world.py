@@ -177,72 +177,6 @@ class StaticWorld:
 
 
 @njit
-def hypot2(x: float, y: float) -> float:
-    """``math.hypot(x, y)`` with CPython's own algorithm, so that compiled code gives the
-    same floats as the plain-Python simulation did (the C library's ``hypot``, which
-    numba would call, differs in the last bit for about 0.5 % of inputs).
-
-    CPython's ``vector_norm``: scale by a power of two near ``max(|x|, |y|)``, sum the
-    exact squares (Dekker products) with compensated summation, take the square root and
-    apply one differential correction. Checked bit for bit against ``math.hypot`` for
-    normal magnitudes (results below 1e-300 may differ in the last bit).
-    """
-    x = abs(x)
-    y = abs(y)
-    mx = max(x, y)
-    if math.isinf(mx):
-        return mx
-    if math.isnan(x) or math.isnan(y):
-        return math.nan
-    if mx == 0.0:
-        return mx
-    _, max_e = math.frexp(mx)
-    if max_e < -1023:  # subnormal: as CPython, through DBL_MIN
-        dbl_min = 2.2250738585072014e-308
-        return dbl_min * hypot2(x / dbl_min, y / dbl_min)
-    scale = math.ldexp(1.0, -max_e)
-    csum = 1.0
-    frac1 = 0.0
-    frac2 = 0.0
-    for v in (x, y):
-        v *= scale
-        hi, lo = _dl_mul(v, v)
-        s = csum + hi
-        frac2 += (csum - s) + hi
-        csum = s
-        frac1 += lo
-    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
-    hi, lo = _dl_mul(-h, h)
-    s = csum + hi
-    frac2 += (csum - s) + hi
-    csum = s
-    frac1 += lo
-    v = csum - 1.0 + (frac1 + frac2)
-    h += v / (2.0 * h)
-    return h / scale
-
-
-@njit
-def _dl_mul(x: float, y: float) -> tuple[float, float]:
-    """``x y`` as an unevaluated sum ``hi + lo`` (Dekker's mul12, Veltkamp splitting)."""
-    t = x * 134217729.0
-    xh = t - (t - x)
-    xl = x - xh
-    t = y * 134217729.0
-    yh = t - (t - y)
-    yl = y - yh
-    p = xh * yh
-    q = xh * yl + xl * yh
-    z = p + q
-    zz = p - z + q + xl * yl
-    return z, zz
-
-
-#: Length of ``RobotBody``'s limits array (see :func:`limit_velocities`).
-LIMIT_SLOTS = 10
-
-
-@njit
 def limit_velocities(v: np.ndarray, last_x: float, last_y: float, limits: np.ndarray,
                      out: np.ndarray) -> int:
     """Scale the joint velocities ``v`` as a whole into the robot's limits, into ``out``.
@@ -269,7 +203,7 @@ def limit_velocities(v: np.ndarray, last_x: float, last_y: float, limits: np.nda
     ratio = abs(v[2]) * limits[0]
     for j in range(1, 7):
         ratio = max(ratio, abs(v[2 + j]) * limits[j])
-    speed = hypot2(v[0], v[1])
+    speed = math.hypot(v[0], v[1])
     scale = max(1.0, ratio, speed / limits[7])
     limited = scale > 1.0
     for j in range(9):
@@ -277,7 +211,7 @@ def limit_velocities(v: np.ndarray, last_x: float, last_y: float, limits: np.nda
     a_dt = limits[8] * limits[9]
     dvx = out[0] - last_x
     dvy = out[1] - last_y
-    n = hypot2(dvx, dvy)
+    n = math.hypot(dvx, dvy)
     if n > a_dt:
         f = a_dt / n
         out[0] = last_x + dvx * f
