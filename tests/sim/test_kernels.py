@@ -13,6 +13,13 @@ from obstaware.sim.operator import walk
 from obstaware.sim.runner import finish_cycle
 from obstaware.sim.world import advance_robot, limit_velocities, rectangle
 
+def _same_but_hypot(x: np.ndarray, y: np.ndarray) -> None:
+    """Equal up to the last bits of ``math.hypot``: compiled, it is the C library's
+    ``hypot``, which differs from Python's by one ulp for about 0.5 % of inputs."""
+    np.testing.assert_array_equal(np.isnan(x), np.isnan(y))
+    np.testing.assert_allclose(x, y, rtol=1e-15, atol=1e-300)
+
+
 def _scene(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     boxes = [rectangle(rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-3, 3),
                        rng.uniform(0.1, 1.0), rng.uniform(0.1, 1.0)) for _ in range(3)]
@@ -85,7 +92,7 @@ def test_robot_kernels_compiled_equal_python(v: list[float], last: list[float], 
     (s1, o1, t1, q1, d1, e1), (s2, o2, t2, q2, d2, e2) = got
     assert s1 == s2 and t1 == t2
     for x, y in ((o1, o2), (q1, q2), (d1, d2), (e1, e2)):
-        np.testing.assert_array_equal(x, y)
+        _same_but_hypot(x, y)
     if bad is not None:
         assert s1 == -1 and t1 == -1 and np.all(o1 == 7.0) and np.array_equal(q1, np.arange(9.0))
     else:
@@ -100,7 +107,7 @@ def test_walk_compiled_equals_python(state: list[float], f: list[float]) -> None
     a, b = np.array(state), np.array(state)
     walk(a, params, 0.002, f[0], f[1])
     walk.py_func(b, params, 0.002, f[0], f[1])
-    np.testing.assert_array_equal(a, b)
+    _same_but_hypot(a, b)
 
 
 @given(seed=st.integers(0, 10_000), k=st.integers(0, 3))
