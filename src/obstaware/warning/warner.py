@@ -259,14 +259,7 @@ class ObstacleWarner:
         if not under:
             self._previous = None
             return _new_alert(n_obstacles=n, stamp=stamp)
-        # (as _regions(p_obs, d <= d_max), for the few obstacles within d_max only)
-        regions = [Region.FRONT] * n
-        c = self.footprint.centroid
-        cx, cy = float(c[0]), float(c[1])
-        pts = p_obs.tolist()
-        for i in under:
-            x, y = pts[i]
-            regions[i] = region_from_bearing(math.atan2(y - cy, x - cx), cfg.theta_front, cfg.theta_back)
+        regions = self._regions(p_obs, under)  # Algorithm 1 never looks beyond d_max
         sel = select_warned_obstacle(dist, regions, self._previous, d_max, cfg.switch_ratio)
         assert sel.warned is not None and sel.closest is not None
         w, k = sel.warned, sel.closest
@@ -286,20 +279,19 @@ class ObstacleWarner:
             stamp=stamp,
         )
 
-    def _regions(self, p_obstacle: np.ndarray, mask: np.ndarray | None = None) -> list[Region]:
+    def _regions(self, p_obstacle: np.ndarray, only: Iterable[int] | None = None) -> list[Region]:
         """Region of each closest obstacle point, seen from the footprint centroid.
 
-        With ``mask``, only the masked obstacles are classified (the others get FRONT as
-        a placeholder; Algorithm 1 never looks at obstacles beyond d_max).
+        With ``only`` (obstacle indices), just those are classified; the others get FRONT
+        as a placeholder.
         """
         cfg = self.config
         cx, cy = float(self.footprint.centroid[0]), float(self.footprint.centroid[1])
-        out = []
-        for k, (x, y) in enumerate(p_obstacle.tolist()):
-            if mask is not None and not mask[k]:
-                out.append(Region.FRONT)
-                continue
-            out.append(region_from_bearing(math.atan2(y - cy, x - cx), cfg.theta_front, cfg.theta_back))
+        pts = p_obstacle.tolist()
+        out = [Region.FRONT] * len(pts)
+        for k in range(len(pts)) if only is None else only:
+            x, y = pts[k]
+            out[k] = region_from_bearing(math.atan2(y - cy, x - cx), cfg.theta_front, cfg.theta_back)
         return out
 
 
